@@ -1,0 +1,172 @@
+"""`make_env`: a robosuite task whose observations follow the recorder's conventions."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+
+from sim.errors import SimError
+from sim.observation import CAMERAS, Observation, from_robosuite
+from sim.render import RenderMode, RenderSettings, apply_render_settings
+from sim.tasks import TaskSpec, get_task
+
+CONTROL_FREQ = 20  # Hz; one action per control step
+
+
+def _import_robosuite() -> Any:
+    # EGL renders offscreen on the CPU through Mesa; it must be chosen before mujoco loads GL.
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+    import robosuite
+
+    return robosuite
+
+
+@contextmanager
+def _seeded_global_numpy(seed: int) -> Iterator[None]:
+    """robosuite samples initial states from numpy's global generator; seed it, then restore it."""
+    saved = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(saved)
+
+
+class SimEnv:
+    """One task's environment: `reset(seed)` and `step(action)` return `Observation`s.
+
+    Actions are robosuite OSC_POSE deltas, float (7,): position delta in [-1, 1] (x 0.05 m),
+    axis-angle rotation delta in [-1, 1] (x 0.5 rad), gripper command (-1 open, +1 close).
+    """
+
+    def __init__(
+        self,
+        task: TaskSpec,
+        cameras: tuple[str, ...],
+        image_size: int,
+        seed: int,
+        render: RenderSettings,
+    ) -> None:
+        self.task = task
+        self.cameras = cameras
+        self.image_size = image_size
+        self.seed = seed
+        robosuite = _import_robosuite()
+        controller = robosuite.load_controller_config(default_controller="OSC_POSE")
+        with _seeded_global_numpy(seed):
+            self.raw = robosuite.make(
+                task.env_name,
+                robots="Panda",
+                controller_configs=controller,
+                has_renderer=False,
+                has_offscreen_renderer=bool(cameras),
+                use_camera_obs=bool(cameras),
+                camera_names=[CAMERAS[c] for c in cameras] or "agentview",
+                camera_heights=image_size,
+                camera_widths=image_size,
+                control_freq=CONTROL_FREQ,
+                # Our wrapper enforces the task horizon; robosuite's own would end episodes early.
+                horizon=10 * task.horizon,
+                ignore_done=True,
+                # A soft reset keeps the compiled model: ~60 ms instead of ~1 s per episode.
+                hard_reset=False,
+                reward_shaping=False,
+                **task.env_kwargs,
+            )
+        if cameras:
+            apply_render_settings(self.raw, render, image_size)
+        self.steps = 0
+        self._last_raw: dict[str, np.ndarray] = {}
+
+    def reset(self, seed: int | None = None) -> Observation:
+        """Reset to the seeded random initial state (object placement, joint noise)."""
+        seed = self.seed if seed is None else seed
+        with _seeded_global_numpy(seed):
+            raw = self.raw.reset()
+        self.steps = 0
+        return self._observe(raw)
+
+    def step(self, action: np.ndarray) -> tuple[Observation, float, bool, dict[str, Any]]:
+        """Apply one action; `done` is True at the task horizon or on success."""
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (7,) or not np.all(np.isfinite(action)):
+            raise SimError(f"action must be 7 finite numbers, got shape {action.shape}")
+        raw, reward, _, info = self.raw.step(np.clip(action, -1.0, 1.0))
+        self.steps += 1
+        success = self.success()
+        info = {**info, "success": success}
+        done = success or self.steps >= self.task.horizon
+        return self._observe(raw), float(reward), done, info
+
+    def success(self) -> bool:
+        """The task's own success check."""
+        return bool(self.raw._check_success())
+
+    def object_quat(self, name: str) -> np.ndarray:
+        """Privileged world orientation (xyzw) of a task object, from the latest observation."""
+        key = f"{name}_quat"
+        if key in self._last_raw:
+            return np.asarray(self._last_raw[key], dtype=np.float64)
+        raise SimError(f"task {self.task.id} has no object orientation {key!r}")
+
+    def object_pos(self, name: str) -> np.ndarray:
+        """Privileged world position (m) of a task object, from the latest observation."""
+        key = f"{name}_pos"
+        if key in self._last_raw:
+            return np.asarray(self._last_raw[key], dtype=np.float64)
+        raise SimError(f"task {self.task.id} has no object position {key!r}")
+
+    def sim_state(self) -> np.ndarray:
+        """Flattened MuJoCo state (time, qpos, qvel), as robosuite's `states` arrays store it."""
+        return np.asarray(self.raw.sim.get_state().flatten(), dtype=np.float64)
+
+    def set_sim_state(self, state: np.ndarray) -> Observation:
+        """Restore a state from `sim_state()` and return the observation there."""
+        self.raw.sim.set_state_from_flattened(np.asarray(state, dtype=np.float64))
+        self.raw.sim.forward()
+        return self._observe(self.raw._get_observations(force_update=True))
+
+    def model_xml(self) -> str:
+        """The compiled model's MJCF, for recorders that store it beside the states."""
+        return str(self.raw.model.get_xml())
+
+    def close(self) -> None:
+        self.raw.close()
+
+    def _observe(self, raw: dict[str, np.ndarray]) -> Observation:
+        self._last_raw = raw
+        return from_robosuite(raw, self.cameras, time=self.steps / CONTROL_FREQ)
+
+    def __enter__(self) -> SimEnv:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def make_env(
+    task: str | TaskSpec,
+    cameras: Sequence[str] = ("agentview", "eye_in_hand"),
+    image_size: int = 84,
+    seed: int = 0,
+    render: RenderMode | RenderSettings = "cheap",
+) -> SimEnv:
+    """Build the environment for `task`.
+
+    cameras: canonical names from `sim.CAMERAS` (empty for state-only, the fastest).
+    image_size: square image side in pixels (64-128 keeps CPU rendering affordable).
+    render: "cheap" (no shadows, reflections or anti-aliasing; the default) or "default".
+    """
+    spec = get_task(task) if isinstance(task, str) else task
+    unknown = [c for c in cameras if c not in CAMERAS]
+    if unknown:
+        raise SimError(f"unknown camera(s) {unknown}; known: {', '.join(CAMERAS)}")
+    if not 16 <= image_size <= 512:
+        raise SimError(f"image_size must be within 16..512 px, got {image_size}")
+    settings = render if isinstance(render, RenderSettings) else RenderSettings.named(render)
+    return SimEnv(spec, tuple(cameras), image_size, seed, settings)
