@@ -1,0 +1,1 @@
+"""`sce-annotate`: readers, Phase 1 segmentation, Phase 2 grounding, Parquet shards (to come)."""

@@ -86,6 +86,10 @@ class SimEnv:
     def reset(self, seed: int | None = None) -> Observation:
         """Reset to the seeded random initial state (object placement, joint noise)."""
         seed = self.seed if seed is None else seed
+        # robosuite's soft reset forgets the gripper's smoothed command, so an episode would
+        # depend on how the previous one ended; clear it to make a seed fully reproducible.
+        for robot in self.raw.robots:
+            robot.gripper.current_action = np.zeros(robot.gripper.dof)
         with _seeded_global_numpy(seed):
             raw = self.raw.reset()
         self.steps = 0

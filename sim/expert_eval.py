@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.env import make_env
+from sim.env import SimEnv, make_env
 from sim.experts import make_expert
 from sim.tasks import TaskSpec
 
@@ -28,7 +28,9 @@ def episode_seed(base_seed: int, task_index: int, attempt: int) -> int:
     return base_seed * 1_000_003 + task_index * 10_007 + attempt
 
 
-def run_expert_episode(task: TaskSpec, env_seed: int, env=None) -> tuple[bool, int]:
+def run_expert_episode(
+    task: TaskSpec, env_seed: int, env: SimEnv | None = None
+) -> tuple[bool, int]:
     """One state-only expert episode; returns (success, steps)."""
     own = env is None
     env = env or make_env(task, cameras=(), seed=env_seed)
@@ -47,7 +49,9 @@ def run_expert_episode(task: TaskSpec, env_seed: int, env=None) -> tuple[bool, i
             env.close()
 
 
-def evaluate_expert(task: TaskSpec, task_index: int, episodes: int, base_seed: int = 0) -> ExpertResult:
+def evaluate_expert(
+    task: TaskSpec, task_index: int, episodes: int, base_seed: int = 0
+) -> ExpertResult:
     """Success over `episodes` seeded episodes, reusing one environment."""
     env = make_env(task, cameras=(), seed=base_seed)
     lengths: list[int] = []

@@ -67,7 +67,9 @@ class Observation:
         ).astype(np.float32)
 
 
-def from_robosuite(raw: dict[str, np.ndarray], cameras: tuple[str, ...], time: float) -> Observation:
+def from_robosuite(
+    raw: dict[str, np.ndarray], cameras: tuple[str, ...], time: float
+) -> Observation:
     """Convert a robosuite observation dict, flipping OpenGL images to top-row-first."""
     images = {cam: np.ascontiguousarray(raw[f"{CAMERAS[cam]}_image"][::-1]) for cam in cameras}
     qpos = np.asarray(raw["robot0_gripper_qpos"], dtype=np.float64)

@@ -1,0 +1,1 @@
+"""The versioned JSON skill base (to come)."""

@@ -1,0 +1,1 @@
+"""`sce-train`: the stage-by-stage continual-learning trainer with DETE (to come)."""

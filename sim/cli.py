@@ -1,0 +1,154 @@
+"""`sce-sim`: list the task suite, measure the experts, record demo sets."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from sim.errors import SimError
+from sim.expert_eval import ExpertResult, evaluate_expert
+from sim.tasks import TASKS, parse_task_list
+
+app = typer.Typer(
+    help="Simulated manipulation tasks (robosuite) and the scripted-expert demo recorder.",
+    no_args_is_help=True,
+    add_completion=False,
+)
+
+
+def _fail(error: Exception) -> None:
+    typer.echo(f"sce-sim: error: {error}", err=True)
+    raise typer.Exit(1)
+
+
+@app.command("tasks")
+def tasks_command() -> None:
+    """List the tasks: id, robosuite environment, horizon (steps at 20 Hz), instruction."""
+    for spec in TASKS.values():
+        typer.echo(f"{spec.id:22s} {spec.env_name:18s} {spec.horizon:4d}  {spec.instruction}")
+
+
+@app.command("record")
+def record_command(
+    tasks: Annotated[
+        str, typer.Option(help="Comma-separated task ids (see `sce-sim tasks`), or 'all'.")
+    ] = "lift,stack",
+    demos_per_task: Annotated[
+        int, typer.Option(help="Successful demos to keep per task; failed attempts are skipped.")
+    ] = 3,
+    fmt: Annotated[
+        str,
+        typer.Option(
+            "--format",
+            help="Output format: hdf5 (LIBERO layout), mcap (ROS 2 CDR), rosbag1, rosbag2.",
+        ),
+    ] = "hdf5",
+    out: Annotated[Path, typer.Option(help="Output folder; a rerun into it resumes.")] = Path(
+        "data/demos"
+    ),
+    seed: Annotated[int, typer.Option(help="Base seed: the same seed gives the same demos.")] = 0,
+    cameras: Annotated[
+        str,
+        typer.Option(help="Comma-separated cameras: agentview, eye_in_hand; '' for none."),
+    ] = "agentview,eye_in_hand",
+    image_size: Annotated[int, typer.Option(help="Square image side in pixels.")] = 84,
+    image_encoding: Annotated[
+        str,
+        typer.Option(
+            help="Images in mcap/bags: raw (sensor_msgs/Image) or png/jpeg (CompressedImage)."
+        ),
+    ] = "raw",
+    camera_stride: Annotated[
+        int,
+        typer.Option(
+            help="mcap/bags publish the cameras every N-th control step (state at 20 Hz), "
+            "so the recording is multi-rate; 1 publishes every step."
+        ),
+    ] = 2,
+    rosbag2_storage: Annotated[
+        str, typer.Option(help="Storage plugin for rosbag2: sqlite3 or mcap.")
+    ] = "sqlite3",
+    render: Annotated[
+        str,
+        typer.Option(help="Render settings: cheap (no shadows/reflections/AA) or default."),
+    ] = "cheap",
+) -> None:
+    """Record successful scripted-expert demos, one file (or bag folder) per demo."""
+    from sim.recording import RecordConfig, record_demos
+    from sim.writers import WriterOptions
+
+    try:
+        if render not in ("cheap", "default"):
+            raise SimError(f"--render must be cheap or default, got {render!r}")
+        config = RecordConfig(
+            tasks=tuple(spec.id for spec in parse_task_list(tasks)),
+            demos_per_task=demos_per_task,
+            fmt=fmt,
+            out=out,
+            seed=seed,
+            cameras=tuple(c.strip() for c in cameras.split(",") if c.strip()),
+            image_size=image_size,
+            render=render,  # type: ignore[arg-type]
+            writer=WriterOptions(
+                image_encoding=image_encoding,  # type: ignore[arg-type]
+                camera_stride=camera_stride,
+                rosbag2_storage=rosbag2_storage,  # type: ignore[arg-type]
+            ),
+        )
+        index = record_demos(config)
+    except SimError as error:
+        _fail(error)
+    typer.echo(f"recorded {len(index['demos'])} demos into {out}")
+
+
+def _markdown(results: list[ExpertResult], episodes: int, seed: int) -> str:
+    lines = [
+        f"Scripted-expert success over {episodes} seeded episodes per task (base seed {seed}), "
+        "measured with `sce-sim experts`.",
+        "",
+        "| task | success | mean length (steps at 20 Hz) |",
+        "| --- | --- | --- |",
+    ]
+    for r in results:
+        lines.append(
+            f"| {r.task} | {r.successes}/{r.episodes} ({100 * r.success_rate:.0f} %) "
+            f"| {r.mean_length:.1f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+@app.command("experts")
+def experts_command(
+    tasks: Annotated[str, typer.Option(help="Comma-separated task ids, or 'all'.")] = "all",
+    episodes: Annotated[int, typer.Option(help="Seeded episodes per task.")] = 50,
+    seed: Annotated[int, typer.Option(help="Base seed of the episodes.")] = 0,
+    markdown: Annotated[
+        Path | None, typer.Option(help="Also write the table as markdown to this file.")
+    ] = None,
+) -> None:
+    """Measure each scripted expert (state only, no cameras): success rate and mean length."""
+    try:
+        specs = parse_task_list(tasks)
+    except SimError as error:
+        _fail(error)
+    results = []
+    for spec in specs:
+        result = evaluate_expert(spec, list(TASKS).index(spec.id), episodes, seed)
+        results.append(result)
+        typer.echo(
+            f"{spec.id:22s} {result.successes:3d}/{result.episodes} "
+            f"mean length {result.mean_length:.1f}"
+        )
+    table = _markdown(results, episodes, seed)
+    if markdown is not None:
+        markdown.write_text(table, encoding="utf-8")
+    if any(r.success_rate < 0.9 for r in results):
+        typer.echo("sce-sim: some experts are below 90 % success", err=True)
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    app()
