@@ -13,34 +13,42 @@ from sim.observation import Observation
 
 @dataclass(frozen=True)
 class Grasp:
-    """How to take one object: where the grip site goes and which yaws grip it the same."""
+    """How to take one object: where the grip site goes, which yaws grip it alike, where to let go."""
 
     z_offset: float  # m, grip site above the object's body origin
     yaw_period: float  # rad, yaw symmetry of the grip (0: round, any yaw works)
-    yaw_offset: float = 0.0  # rad, gripper yaw relative to the object's x axis
+    drop: float  # m, grip site above its grasp height when the fingers open
 
 
 # The Panda fingers close along the hand's y axis and reach only 3 cm below the palm, so every
-# object is gripped just under its top, with the palm clear of it. Bread and cereal are gripped
-# across their thin body-y side, the milk carton across the vertical ends of its gable roof; the
-# can is round and needs no turn.
+# object is gripped just under its top, with the palm clear of it. Cereal is gripped across its
+# thin body-y side, the milk carton across the vertical ends of its gable roof; the bread fits
+# the fingers either way and the can is round. Milk and cereal are held more than 4.2 cm above
+# their centre, which robosuite's check already counts as let go: released low, they would
+# succeed still in the hand, so they are let go a little higher.
 GRASPS = {
-    "Can": Grasp(0.02, 0.0),
-    "Milk": Grasp(0.06, np.pi),
-    "Bread": Grasp(0.005, np.pi),
-    "Cereal": Grasp(0.055, np.pi),
+    "Can": Grasp(0.02, 0.0, 0.01),
+    "Milk": Grasp(0.06, np.pi, 0.025),
+    "Bread": Grasp(0.005, np.pi / 2, 0.01),
+    "Cereal": Grasp(0.055, np.pi, 0.015),
 }
 
 HOVER = 0.08  # m above the grasp point before descending
 FLOOR = 0.02  # m, bin floor above the bin origin
 WALL = 0.10  # m, bin wall top above the bin origin
+BIN_INNER_HALF = np.array([0.19, 0.24])  # m, half size of a bin inside its walls
 CLEARANCE = 0.03  # m, object bottom above the walls while carried
-DROP = 0.01  # m above the grasp height (floors are level) at which the object is let go
+# The palm's underside (3 cm above the grip site) spans this much either side along the finger
+# axis: over a low object near a wall it would land on the wall top.
+PALM_HALF_SPAN = 0.10  # m
+PALM_MARGIN = 0.01  # m
+REACH = 0.80  # m, farthest the hand gets from the robot base (horizontally) pointing down
 RETREAT = 0.10  # m up after release
 GRASP_STEPS = 8  # control steps to close the fingers
 RELEASE_STEPS = 6  # control steps to open them
 REACHED = 0.012  # m, a waypoint counts as reached within this distance
 SETTLED = 0.008  # m, tighter for the grasp pose, where a miss costs the grip
+ALIGNED = 0.1  # rotation command (action units, x 0.5 rad) under which the yaw counts as done
 
 
 def _wrap(angle: float, period: float) -> float:
@@ -54,14 +62,27 @@ class PickPlaceExpert(ScriptedExpert):
         self.grasp = GRASPS[object_name]
 
     def plan(self, env: SimEnv, obs: Observation) -> None:
-        g = self.grasp
-        turn = 0.0
-        if g.yaw_period:
-            heading = yaw_of(env.object_quat(self.name)) + g.yaw_offset
-            turn = _wrap(heading - yaw_of(obs.eef_quat), g.yaw_period)
+        heading = yaw_of(obs.eef_quat)
+        period = self.grasp.yaw_period or np.pi / 2  # round: any yaw, so try quarter turns
+        first = 0.0
+        if self.grasp.yaw_period:
+            first = _wrap(yaw_of(env.object_quat(self.name)) - heading, period)
+        turns = [first + k * period for k in range(-2, 3) if abs(first + k * period) <= np.pi / 2]
+        # Smallest turn whose palm clears the walls, else the one that clears them most.
+        turn = max(turns, key=lambda t: (min(self._palm_clearance(env, heading + t), 0.0), -abs(t)))
         self.rot = rotate_z(self.start_rot, turn)
         raw = env.raw
-        self.goal_xy = np.asarray(raw.target_bin_placements[raw.object_id][:2], dtype=np.float64)
+        # The far compartments lie partly beyond the arm's reach: aim at their near part.
+        base = np.asarray(raw.robots[0].base_pos[:2], dtype=np.float64)
+        offset = raw.target_bin_placements[raw.object_id][:2] - base
+        self.goal_xy = base + offset * min(1.0, REACH / np.linalg.norm(offset))
+
+    def _palm_clearance(self, env: SimEnv, heading: float) -> float:
+        """Gap (m, less the margin) between the palm's ends over the object and bin 1's walls."""
+        axis = np.array([-np.sin(heading), np.cos(heading)])
+        rel = env.object_pos(self.name)[:2] - env.raw.bin1_pos[:2]
+        ends = np.abs([rel + PALM_HALF_SPAN * axis, rel - PALM_HALF_SPAN * axis])
+        return float(np.min(BIN_INNER_HALF - ends)) - PALM_MARGIN
 
     def command(
         self, env: SimEnv, obs: Observation
@@ -72,7 +93,7 @@ class PickPlaceExpert(ScriptedExpert):
         grasp_point = env.object_pos(self.name) + [0.0, 0.0, self.grasp.z_offset]
         if m.phase == "approach":
             target = grasp_point + [0.0, 0.0, HOVER]
-            if np.linalg.norm(target - eef) < REACHED and np.linalg.norm(rot) < 0.1:
+            if np.linalg.norm(target - eef) < REACHED and np.linalg.norm(rot) < ALIGNED:
                 m.go("descend")
             return servo(eef, target), OPEN, rot
         if m.phase == "descend":
@@ -95,7 +116,7 @@ class PickPlaceExpert(ScriptedExpert):
                     self.waypoint = np.array([*self.goal_xy, self.carry_z])
                 elif m.phase == "carry":
                     m.go("lower")
-                    self.waypoint = np.array([*self.goal_xy, self.grasp_z + DROP])
+                    self.waypoint = np.array([*self.goal_xy, self.grasp_z + self.grasp.drop])
                 else:
                     m.go("release")
             return servo(eef, self.waypoint), CLOSE, rot

@@ -29,6 +29,34 @@ def _remove(path: Path) -> None:
             path.unlink(missing_ok=True)
 
 
+def _check_replaceable_folder(final: Path, marker: str) -> None:
+    if not final.exists() and not final.is_symlink():
+        return
+    if final.is_symlink() or not final.is_dir():
+        raise SimError(f"cannot write {final}: it exists and is not a folder")
+    if any(final.iterdir()) and not (final / marker).is_file():
+        raise SimError(
+            f"cannot write {final}: it is a non-empty folder without {marker}; not replacing it"
+        )
+
+
+def _replace_folder(new: Path, final: Path, parking: Path) -> None:
+    """Move `new` to `final`, first parking an existing `final` beside it (same filesystem).
+
+    A folder cannot be os.replace()d onto a non-empty one, so there is a moment with no
+    `final` at all; a reader then sees a missing demo, never a mix of old and new files.
+    """
+    if final.exists():
+        os.replace(final, parking)
+        try:
+            os.replace(new, final)
+        except BaseException:
+            os.replace(parking, final)
+            raise
+    else:
+        os.replace(new, final)
+
+
 def one_line(err: BaseException) -> str:
     text = str(err).strip()
     return text.splitlines()[0] if text else type(err).__name__
@@ -38,19 +66,22 @@ def one_line(err: BaseException) -> str:
 def atomic_output(
     final: Path,
     *,
-    directory: bool = False,
+    folder_marker: str | None = None,
     library_errors: tuple[type[BaseException], ...] = (OSError,),
 ) -> Iterator[Path]:
     """Yield the path to write to; on success it becomes `final`, on any error it is removed.
 
-    directory=True is for formats that are a folder (rosbag2): the yielded path does not exist
-    yet and lies inside a temporary folder, so the bag's own files get `final`'s name; an
-    existing `final` folder is refused rather than deleted. `library_errors` raised inside
-    become a SimError naming `final`.
+    An existing file `final` is replaced, like os.replace does. `folder_marker` is for formats
+    that are a folder (rosbag2): the file every such folder contains (metadata.yaml). The
+    yielded path then does not exist yet and lies inside a temporary folder, so the format's
+    own files get `final`'s name; an existing `final` folder is replaced only if it is empty
+    or has the marker, so a mistyped path cannot delete an unrelated folder.
+    `library_errors` raised inside become a SimError naming `final`.
     """
     final = Path(final)
-    if directory and final.exists():
-        raise SimError(f"cannot write {final}: it exists already (not replacing a folder)")
+    directory = folder_marker is not None
+    if folder_marker is not None:
+        _check_replaceable_folder(final, folder_marker)
     tmp = temp_path(final)
     try:
         # A leftover from a crashed process that had our pid; it was never complete.
@@ -61,9 +92,11 @@ def atomic_output(
         else:
             target = tmp
         yield target
-        os.replace(target, final)
         if directory:
-            tmp.rmdir()
+            _replace_folder(target, final, tmp / ".replaced")
+            _remove(tmp)
+        else:
+            os.replace(target, final)
     except SimError:
         _remove(tmp)
         raise

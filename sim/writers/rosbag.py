@@ -43,6 +43,8 @@ _STORAGE = {"sqlite3": rosbag2.StoragePlugin.SQLITE3, "mcap": rosbag2.StoragePlu
 # rosbag2 metadata v8 stores QoS profiles as a YAML string, the form Humble-era rosbag2 parses;
 # v9 (Jazzy) nests them as a list.
 _ROSBAG2_VERSION = 8
+# Every rosbag2 folder has it: an existing folder with it may be replaced by a new bag.
+_ROSBAG2_MARKER = "metadata.yaml"
 
 
 def _base_value(base: str, value: Any) -> Any:
@@ -111,13 +113,15 @@ def write_rosbag1(episode: RecordedEpisode, path: str | Path, options: WriterOpt
 
 
 def write_rosbag2(episode: RecordedEpisode, path: str | Path, options: WriterOptions) -> None:
-    """Write `episode` as a rosbag2 folder at `path` (atomically; refuses an existing folder)."""
+    """Write `episode` as a rosbag2 folder at `path` (atomically; replaces an existing bag)."""
     check_episode(episode)
     typestore = get_typestore(Stores.ROS2_HUMBLE)
     types = topics.topic_types(tuple(episode.images), options.image_encoding)
     storage = _STORAGE[options.rosbag2_storage]
     with (
-        atomic_output(Path(path), directory=True, library_errors=_LIBRARY_ERRORS) as tmp,
+        atomic_output(
+            Path(path), folder_marker=_ROSBAG2_MARKER, library_errors=_LIBRARY_ERRORS
+        ) as tmp,
         rosbag2.Writer(tmp, version=_ROSBAG2_VERSION, storage_plugin=storage) as writer,
     ):
         connections = {

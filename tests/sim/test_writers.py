@@ -57,6 +57,7 @@ def episode() -> Iterator[RecordedEpisode]:
 
 
 def _write(episode: RecordedEpisode, folder: Path, fmt: str, options: WriterOptions) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
     return write_episode(episode, folder / output_name("demo", fmt), fmt, options)
 
 
@@ -281,10 +282,12 @@ def test_ros_recording_round_trip(
 
     for topic in (topics.EEF_POSE_TOPIC, topics.JOINT_STATES_TOPIC, topics.ACTION_TOPIC):
         assert [t for t, _, _ in recording[topic]] == stamps, topic
-    for (log_time, _, pose), (_, _, joint_state) in zip(
-        recording[topics.EEF_POSE_TOPIC], recording[topics.JOINT_STATES_TOPIC], strict=True
+    for index, ((log_time, _, pose), (_, _, joint_state)) in enumerate(
+        zip(recording[topics.EEF_POSE_TOPIC], recording[topics.JOINT_STATES_TOPIC], strict=True)
     ):
         assert _stamp(pose) == log_time and _stamp(joint_state) == log_time
+        if fmt == "rosbag1":
+            assert pose.header.seq == index and joint_state.header.seq == index
         assert pose.header.frame_id == "world"
         assert list(joint_state.name) == [*ARM_JOINTS, *FINGER_JOINTS]
         assert len(joint_state.velocity) == 0 and len(joint_state.effort) == 0
@@ -367,7 +370,6 @@ WRITE_CASES: dict[str, tuple[str, WriterOptions]] = {
 
 def _write_all(episode: RecordedEpisode, folder: Path) -> dict[str, bytes]:
     for case, (fmt, options) in WRITE_CASES.items():
-        (folder / case).mkdir(parents=True)
         _write(episode, folder / case, fmt, options)
     return _files(folder)
 
@@ -484,15 +486,25 @@ def test_hdf5_library_error_mid_write_leaves_nothing(
     assert list(tmp_path.iterdir()) == []
 
 
-def test_existing_outputs(episode: RecordedEpisode, tmp_path: Path) -> None:
-    """Files are replaced whole; an existing rosbag2 folder is refused and left intact."""
+def test_existing_outputs_are_replaced(episode: RecordedEpisode, tmp_path: Path) -> None:
+    """Files and rosbag2 folders are replaced whole, as a resumed recording run needs."""
     target = tmp_path / "demo.mcap"
     target.write_bytes(b"old")
     write_episode(episode, target, "mcap", WriterOptions())
     assert target.read_bytes()[1:5] == b"MCAP"
-    folder = _write(episode, tmp_path, "rosbag2", WriterOptions())
-    before = _files(folder)
-    with pytest.raises(SimError, match="exists already"):
-        write_episode(episode, folder, "rosbag2", WriterOptions())
-    assert _files(folder) == before
+
+    folder = _write(episode, tmp_path, "rosbag2", WriterOptions(rosbag2_storage="mcap"))
+    (folder / "stale.txt").write_text("from an older bag")
+    write_episode(episode, folder, "rosbag2", WriterOptions(rosbag2_storage="sqlite3"))
+    assert sorted(p.name for p in folder.iterdir()) == ["demo.db3", "metadata.yaml"]
+    assert len(read_recording(folder, "rosbag2")[topics.EEF_POSE_TOPIC]) == episode.length
     assert sorted(p.name for p in tmp_path.iterdir()) == ["demo", "demo.mcap"]
+
+
+def test_unrelated_folder_is_not_replaced(episode: RecordedEpisode, tmp_path: Path) -> None:
+    folder = tmp_path / "demo"
+    folder.mkdir()
+    (folder / "notes.txt").write_text("mine")
+    with pytest.raises(SimError, match="not replacing"):
+        write_episode(episode, folder, "rosbag2", WriterOptions())
+    assert _files(tmp_path) == {"demo/notes.txt": b"mine"}

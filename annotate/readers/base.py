@@ -1,0 +1,75 @@
+"""The reader interface: every recording format yields canonical `Demo`s one at a time."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+from annotate.demo import Demo
+
+
+@dataclass(frozen=True)
+class ReadOptions:
+    """Settings shared by the readers (all optional).
+
+    topic_map: YAML mapping roles to topics/fields (bags, MCAP, LeRobot); None = defaults and
+        autodetection by message type.
+    sync_rate: resample onto this rate (Hz) instead of the reference camera.
+    staleness: default as-of window (s); a frame whose stream is older is dropped.
+    typestore: rosbags type store (e.g. "ros2_humble", "ros1_noetic") for bags without embedded
+        message definitions.
+    salvage: read the complete chunks of a truncated MCAP file instead of failing.
+    filter_key: robomimic `mask/<filter_key>` demo list to read.
+    """
+
+    topic_map: Path | None = None
+    sync_rate: float | None = None
+    staleness: float = 0.15
+    typestore: str | None = None
+    salvage: bool = False
+    filter_key: str | None = None
+
+
+@dataclass(frozen=True)
+class StreamInfo:
+    """One stream of an input as `inspect` reports it; times in seconds since the epoch or 0."""
+
+    topic: str
+    type: str
+    count: int
+    rate_hz: float
+    start: float
+    end: float
+    role: str | None = None
+
+
+@dataclass(frozen=True)
+class Inspection:
+    """What an input holds and how it maps onto the canonical demo."""
+
+    path: str
+    format: str
+    episodes: int
+    streams: tuple[StreamInfo, ...]
+    missing: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+
+
+class Reader(Protocol):
+    """A format: `probe` recognises an input cheaply, `episodes` streams its demos."""
+
+    name: str
+
+    def probe(self, path: Path) -> bool:
+        """True if `path` (a file or folder) looks like this format (suffix, magic, markers)."""
+        ...
+
+    def episodes(self, path: Path, options: ReadOptions) -> Iterator[Demo]:
+        """The demos in `path`, one at a time, validated; raises `BadInputError`."""
+        ...
+
+    def inspect(self, path: Path, options: ReadOptions) -> Inspection:
+        """Streams, counts, rates and role mapping, without decoding every message."""
+        ...
