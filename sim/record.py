@@ -9,6 +9,7 @@ import numpy as np
 from sim.env import CONTROL_FREQ, SimEnv
 from sim.episode import RecordedEpisode
 from sim.experts import make_expert
+from sim.observation import CAMERAS
 
 
 def record_episode(env: SimEnv, seed: int) -> RecordedEpisode | None:
@@ -65,7 +66,8 @@ def record_episode(env: SimEnv, seed: int) -> RecordedEpisode | None:
             "robots": "Panda",
             "controller": "OSC_POSE",
             "control_freq": CONTROL_FREQ,
-            "camera_names": list(env.cameras),
+            # robosuite's camera names, so that `env_args` rebuilds the environment as LIBERO does
+            "camera_names": [CAMERAS[cam] for cam in env.cameras],
             "camera_heights": env.image_size,
             "camera_widths": env.image_size,
             **env.task.env_kwargs,

@@ -92,20 +92,29 @@ def _sidecar(episode: RecordedEpisode, attempt: int, settings: dict[str, Any]) -
     }
 
 
-def _existing(sidecar: Path, demo: Path, settings: dict[str, Any]) -> dict[str, Any] | None:
+def _read_sidecar(sidecar: Path) -> dict[str, Any] | None:
+    try:
+        return dict(json.loads(sidecar.read_text(encoding="utf-8")))
+    except (OSError, ValueError, TypeError):
+        return None  # half-written or damaged: the demo is recorded again
+
+
+def _check_settings(out: Path, settings: dict[str, Any]) -> None:
+    """Refuse to resume into a folder recorded with other settings (before any work)."""
+    for sidecar in sorted(out.glob(f"*/*{SIDECAR_SUFFIX}")):
+        meta = _read_sidecar(sidecar)
+        if meta is not None and meta.get("settings") != settings:
+            raise SimError(
+                f"{sidecar}: recorded with other settings ({meta.get('settings')}); "
+                "record into another --out folder"
+            )
+
+
+def _existing(sidecar: Path, demo: Path) -> dict[str, Any] | None:
     """The sidecar of a complete earlier demo, None if it must be recorded (again)."""
     if not (sidecar.exists() and demo.exists()):
         return None
-    try:
-        meta = json.loads(sidecar.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError):
-        return None
-    if meta.get("settings") != settings:
-        raise SimError(
-            f"{sidecar}: recorded with other settings ({meta.get('settings')}); "
-            "record into another --out folder"
-        )
-    return meta
+    return _read_sidecar(sidecar)
 
 
 def record_demos(
@@ -114,6 +123,7 @@ def record_demos(
     """Record `config`, resuming what a previous run left; returns the index it wrote."""
     config.out.mkdir(parents=True, exist_ok=True)
     settings = config.settings()
+    _check_settings(config.out, settings)
     index: dict[str, Any] = {"settings": settings, "tasks": {}, "demos": []}
     suite = list(TASKS)
     bar = tqdm(total=len(config.tasks) * config.demos_per_task, desc="record", unit="demo")
@@ -129,7 +139,7 @@ def record_demos(
                     stem = f"{task.id}_{demo_index:03d}"
                     demo = folder / output_name(stem, config.fmt)
                     sidecar = folder / f"{stem}{SIDECAR_SUFFIX}"
-                    meta = _existing(sidecar, demo, settings)
+                    meta = _existing(sidecar, demo)
                     for _ in range(config.max_attempts_per_demo):
                         if meta is not None:
                             break

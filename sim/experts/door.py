@@ -17,6 +17,7 @@ from sim.experts.base import (
     matrix_to_axis_angle,
     orient,
     quat_to_matrix,
+    rotate_z,
     servo,
 )
 from sim.observation import Observation
@@ -31,11 +32,6 @@ REACHED = 0.01  # m; position error that ends a motion phase...
 ALIGNED = 0.05  # rad; ...with the gripper turned to within this of its goal...
 SETTLED = 0.003  # m per step; ...and the arm (nearly) stopped, so phases end in a stop
 UP = np.array([0.0, 0.0, 1.0])
-
-
-def _yaw_matrix(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 class DoorExpert(ScriptedExpert):
@@ -76,9 +72,9 @@ class DoorExpert(ScriptedExpert):
         # Pull: servo to where the grasp point will be a little further along the arc, turning
         # the gripper with the door so the grip does not twist.
         hinge, angle = self._hinge(env)
-        turn = _yaw_matrix(angle - self.grasp_angle + PULL_LEAD)
-        target = hinge + turn @ (self.grasp_point - hinge)
-        rot = _yaw_matrix(angle - self.grasp_angle) @ self.grasp_rot
+        opened = angle - self.grasp_angle
+        target = hinge + rotate_z(self.grasp_point - hinge, opened + PULL_LEAD)
+        rot = rotate_z(self.grasp_rot, opened)
         return servo(eef, target), CLOSE, orient(obs.eef_quat, rot)
 
     def _advance(self, env: SimEnv, obs: Observation) -> None:

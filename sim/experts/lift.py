@@ -19,19 +19,19 @@ class LiftExpert(ScriptedExpert):
     ) -> tuple[np.ndarray, float, np.ndarray | None]:
         m = self.machine
         cube = env.object_pos("cube")
+        # Switch phase before acting, so a step's label always describes its own action.
+        if m.phase == "approach" and np.linalg.norm(cube + [0, 0, HOVER] - obs.eef_pos) < 0.01:
+            m.go("descend")
+        elif m.phase == "descend" and np.linalg.norm(cube - obs.eef_pos) < 0.008:
+            m.go("grasp")
+        elif m.phase == "grasp" and m.steps >= GRASP_STEPS:
+            m.go("lift")
+            self.lift_target = obs.eef_pos + [0.0, 0.0, LIFT_HEIGHT]
+
         if m.phase == "approach":
-            target = cube + [0.0, 0.0, HOVER]
-            if np.linalg.norm(target - obs.eef_pos) < 0.01:
-                m.go("descend")
-            return servo(obs.eef_pos, target), OPEN, None
+            return servo(obs.eef_pos, cube + [0.0, 0.0, HOVER]), OPEN, None
         if m.phase == "descend":
-            target = cube + [0.0, 0.0, 0.0]
-            if np.linalg.norm(target - obs.eef_pos) < 0.008:
-                m.go("grasp")
-            return servo(obs.eef_pos, target), OPEN, None
+            return servo(obs.eef_pos, cube), OPEN, None
         if m.phase == "grasp":
-            if m.steps >= GRASP_STEPS:
-                m.go("lift")
-                self.lift_target = obs.eef_pos + [0.0, 0.0, LIFT_HEIGHT]
             return np.zeros(3), CLOSE, None
         return servo(obs.eef_pos, self.lift_target), CLOSE, None

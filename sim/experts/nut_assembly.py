@@ -1,7 +1,7 @@
 """NutAssembly (round / square): grasp the nut by its handle, carry it over its peg, insert.
 
-The pegs stand near the edge of the Panda's reach, so the nut is turned in the hand while it is
-carried until its handle points back toward the robot: the hand then stays well inside its reach.
+The pegs stand near the edge of the Panda's reach: with the handle pointing ahead of the nut the
+hand cannot get the nut over the peg, so such a nut is turned in the hand while it is carried.
 """
 
 from __future__ import annotations
@@ -11,22 +11,44 @@ import itertools
 import numpy as np
 
 from sim.env import SimEnv
-from sim.experts.base import CLOSE, OPEN, ScriptedExpert, orient, quat_to_matrix, rotate_z, servo, yaw_of
+from sim.experts.base import (
+    CLOSE,
+    OPEN,
+    ScriptedExpert,
+    matrix_to_axis_angle,
+    orient,
+    quat_to_matrix,
+    rotate_z,
+    servo,
+    yaw_of,
+)
 from sim.observation import Observation
 
-HOVER = 0.06  # m above the handle before descending
+HOVER = 0.06  # m above the grasp point before descending
+GRASP_OUT = 0.01  # m past the handle site, away from the nut's ring, so the fingers clear it
 GRASP_STEPS = 10  # control steps to close the fingers
-CARRY_Z = 1.02  # m, nut height while carrying: its bottom clears the 0.95 m peg top
+MISSED = 0.1  # gripper opening (0..1) below which the fingers closed on nothing
+CARRY_Z = 1.0  # m, nut height while carrying: its bottom clears the 0.95 m peg top
 RELEASE_Z = 0.89  # m, nut height at release: well below the peg top, so it slides down it
 RELEASE_STEPS = 8  # control steps to open the fingers
 RETREAT = 0.1  # m to rise after releasing
 ROT_TOL = 0.1  # rotation command (action units, x 0.5 rad) accepted as aligned
+HAND_SPEED = 0.012  # m per step the hand moves at a full position command
+TURN_MAX = 0.5  # rotation command cap: turning faster swings the hand up to 12 cm off its path
+TURN_SPEED = 0.048  # rad per step the hand turns at TURN_MAX
+STALLED = 0.002  # m per step: a descending hand this slow rests on the nut or the table
 ALIGN_TOL = 0.004  # m, nut-centre-to-peg xy error accepted before inserting
+ALIGN_GAIN = 0.2  # per step, integral action on that error: a stretched arm falls short
+FORWARD_ARC = 1.45  # rad, a handle heading within this of +x puts the peg out of the hand's reach
+SIDEWAYS = 1.0  # rad of extra turning worth avoiding a square nut's sideways handle
 WRIST_LIMIT = 2.5  # rad, |joint 7| kept inside the Panda's 2.90 rad limit
-BACK_ARC = 1.0  # rad, handle headings around "toward the robot" (yaw pi) that keep the hand in reach
 
 # The peg each nut goes on (robosuite's peg1 is square, peg2 round).
 PEGS = {"SquareNut": "peg1", "RoundNut": "peg2"}
+
+
+def _turn(eef_quat: np.ndarray, target: np.ndarray) -> np.ndarray:
+    return np.clip(orient(eef_quat, target), -TURN_MAX, TURN_MAX)
 
 
 def _wrap(angle: float, period: float = 2 * np.pi) -> float:
@@ -42,76 +64,101 @@ class NutAssemblyExpert(ScriptedExpert):
         sim = env.raw.sim
         self.peg = np.array(sim.data.body_xpos[sim.model.body_name2id(PEGS[self.nut])])
         self.handle_site = sim.model.site_name2id(f"{self.nut}_handle_site")
-        nut_yaw = yaw_of(env.object_quat(self.nut))
-        grasp_turn, self.nut_turn = self._plan_turns(nut_yaw, yaw_of(obs.eef_quat), obs.joints[6])
-        self.grasp_rot = rotate_z(self.start_rot, grasp_turn)
+        self._plan_grasp(env, obs)
 
-    def _plan_turns(self, nut_yaw: float, eef_yaw: float, wrist: float) -> tuple[float, float]:
-        """Gripper yaw change before the grasp and nut yaw change while carrying (rad).
+    def _plan_grasp(self, env: SimEnv, obs: Observation) -> None:
+        """Choose the gripper's yaw turn before the grasp and the nut's yaw turn while carried.
 
         The fingers close along the gripper's y axis, so the grasp yaw is the nut's, mod pi. The
-        nut then turns until its handle points back (square: exactly back, by its 90 deg
-        symmetry; sideways only if the wrist cannot); the cheapest plan within the wrist's range wins.
+        round nut only needs its handle out of the forward arc; the square one must also end square
+        to its peg (mod 90 deg). The smallest total turn that keeps the wrist in range wins.
         """
-        offset = _wrap(nut_yaw - np.pi)  # handle heading away from "back"
+        nut_yaw = _wrap(yaw_of(env.object_quat(self.nut)))
         if self.nut == "RoundNut":
-            targets = [(-offset + np.clip(offset, -BACK_ARC, BACK_ARC), 0.0)]
+            ends = (min(nut_yaw, -FORWARD_ARC), max(nut_yaw, FORWARD_ARC))
+            turns = [end - nut_yaw for end in ends]
+            costs = [0.0, 0.0]
         else:
-            targets = [(-offset, 0.0), (-offset + np.pi / 2, 1.0), (-offset - np.pi / 2, 1.0)]
-        base = _wrap(nut_yaw - eef_yaw, np.pi)
-        best: tuple[float, float, float] = (np.inf, base, 0.0)
-        for k, m, (turn, penalty) in itertools.product((-1, 0, 1), (-1, 0, 1), targets):
-            grasp, carry = base + k * np.pi, _wrap(turn) + 2 * np.pi * m
-            # Joint 7 turns against the world yaw of a downward-pointing hand.
-            if max(abs(wrist - grasp), abs(wrist - grasp - carry)) > WRIST_LIMIT or abs(grasp) > 2.6:
-                continue
-            best = min(best, (abs(grasp) + abs(carry) + penalty, grasp, carry))
-        return best[1], best[2]
+            # Handle back (yaw pi) keeps the hand nearest; sideways stretches the arm.
+            turns = [_wrap(q * np.pi / 2 - nut_yaw) for q in (1, 2, 3)]
+            costs = [SIDEWAYS, 0.0, SIDEWAYS]
+        base = _wrap(nut_yaw - yaw_of(obs.eef_quat), np.pi)
+        # Joint 7 turns against the hand's world yaw and with joint 1, which points the arm.
+        robot = env.raw.sim.data.body_xpos[env.raw.sim.model.body_name2id("robot0_base")]
+        heading = [np.arctan2(*(p - robot)[1::-1]) for p in (obs.eef_pos, env.object_pos(self.nut))]
+        at_nut = obs.joints[6] + heading[1] - heading[0]
+        at_peg = obs.joints[6] + np.arctan2(*(self.peg - robot)[1::-1]) - heading[0]
+        best = (np.inf, base, 0.0)
+        for k, m, (turn, cost) in itertools.product((-1, 0, 1), (-1, 0, 1), zip(turns, costs)):
+            grasp, carry = base + k * np.pi, turn + 2 * np.pi * m
+            wrist = max(abs(at_nut - grasp), abs(at_peg - grasp - carry))
+            # Past pi the grasp turn would go the short way round, not the planned one.
+            if abs(grasp) < 2.8 and wrist < WRIST_LIMIT:
+                best = min(best, (abs(grasp) + abs(carry) + cost, grasp, carry))
+        self.grasp_rot = rotate_z(self.start_rot, best[1])
+        self.nut_turn = best[2]
 
-    def _handle(self, env: SimEnv) -> np.ndarray:
-        return np.array(env.raw.sim.data.site_xpos[self.handle_site])
+    def _grasp_point(self, env: SimEnv) -> np.ndarray:
+        handle = np.array(env.raw.sim.data.site_xpos[self.handle_site])
+        outward = handle - env.object_pos(self.nut)
+        return handle + GRASP_OUT * outward / np.linalg.norm(outward[:2]) * [1.0, 1.0, 0.0]
 
     def _carry_rot(self, env: SimEnv, obs: Observation) -> np.ndarray:
-        """Rotation command that turns the held nut toward its planned yaw, the long way if planned."""
+        """Rotation command turning the held nut toward its planned yaw, the long way if planned."""
         yaw = yaw_of(env.object_quat(self.nut))
         self.nut_yaw += _wrap(yaw - self.last_nut_yaw)  # unwrapped, so turns beyond pi stay whole
         self.last_nut_yaw = yaw
         # Turn at most 1 rad at a time: an axis-angle error past pi would flip direction.
         step = np.clip(self.nut_target - self.nut_yaw, -1.0, 1.0)
         held = np.arctan2(self.hold_rot[1, 0], self.hold_rot[0, 0])
-        return orient(obs.eef_quat, rotate_z(self.hold_rot, yaw_of(obs.eef_quat) - held + step))
+        return _turn(obs.eef_quat, rotate_z(self.hold_rot, yaw_of(obs.eef_quat) - held + step))
 
     def command(
         self, env: SimEnv, obs: Observation
     ) -> tuple[np.ndarray, float, np.ndarray | None]:
         m = self.machine
         eef = obs.eef_pos
+        if m.phase in ("lift", "carry", "insert") and obs.gripper < MISSED:
+            m.go("approach")  # the nut slipped out: open and grasp it again from where it lies
+            self._plan_grasp(env, obs)
+        moved, self.last_eef = np.linalg.norm(eef - getattr(self, "last_eef", eef)), eef
         if m.phase == "approach":
-            target = self._handle(env) + [0.0, 0.0, HOVER]
-            rot = orient(obs.eef_quat, self.grasp_rot)
+            target = self._grasp_point(env) + [0.0, 0.0, HOVER]
+            rot = _turn(obs.eef_quat, self.grasp_rot)
             if np.linalg.norm(target - eef) < 0.01 and np.linalg.norm(rot) < ROT_TOL:
                 m.go("descend")
-            return servo(eef, target), OPEN, rot
+            # Pace the move to end with the turn: a hand that arrived first would wait, still,
+            # inside the approach, where a segmenter would see a stop but no phase change.
+            turn = matrix_to_axis_angle(self.grasp_rot @ quat_to_matrix(obs.eef_quat).T)
+            steps = max(np.linalg.norm(turn) / TURN_SPEED, 1.0)
+            pace = np.clip(np.linalg.norm(target - eef) / HAND_SPEED / steps, 0.15, 1.0)
+            return servo(eef, target, max_step=pace), OPEN, rot
         if m.phase == "descend":
-            target = self._handle(env)
-            if np.linalg.norm(target - eef) < 0.006:
+            target = self._grasp_point(env)
+            close = np.linalg.norm(target - eef) < 0.006
+            if close or (m.steps > 3 and moved < STALLED and eef[2] - target[2] < 0.015):
                 m.go("grasp")
-            return servo(eef, target), OPEN, orient(obs.eef_quat, self.grasp_rot)
+            return servo(eef, target), OPEN, _turn(obs.eef_quat, self.grasp_rot)
         if m.phase == "grasp":
             if m.steps >= GRASP_STEPS:
                 m.go("lift")
                 self.hold_rot = quat_to_matrix(obs.eef_quat)
                 self.nut_yaw = self.last_nut_yaw = yaw_of(env.object_quat(self.nut))
                 self.nut_target = self.nut_yaw + self.nut_turn
-            return np.zeros(3), CLOSE, orient(obs.eef_quat, self.grasp_rot)
+                self.bias = np.zeros(3)
+                # A fixed target: one that followed the hand would let it drift sideways.
+                self.lift_target = eef + [0.0, 0.0, CARRY_Z - env.object_pos(self.nut)[2]]
+            return np.zeros(3), CLOSE, _turn(obs.eef_quat, self.grasp_rot)
         nut = env.object_pos(self.nut)
         # Servo the nut, not the hand: the grasp offset and any slip in the fingers cancel out.
-        over_peg = eef + [self.peg[0] - nut[0], self.peg[1] - nut[1], 0.0]
+        error = np.array([self.peg[0] - nut[0], self.peg[1] - nut[1], 0.0])
+        if m.phase in ("carry", "insert") and np.linalg.norm(error) < 0.02:
+            self.bias = np.clip(self.bias + ALIGN_GAIN * error, -0.02, 0.02)
+        over_peg = eef + error + self.bias
         if m.phase == "lift":
-            target = eef + [0.0, 0.0, CARRY_Z - nut[2]]
-            if abs(target[2] - eef[2]) < 0.015:
+            if abs(self.lift_target[2] - eef[2]) < 0.015:
                 m.go("carry")
-            return servo(eef, target), CLOSE, orient(obs.eef_quat, self.hold_rot)
+            return servo(eef, self.lift_target), CLOSE, _turn(obs.eef_quat, self.hold_rot)
         if m.phase == "carry":
             target = over_peg + [0.0, 0.0, CARRY_Z - nut[2]]
             rot = self._carry_rot(env, obs)

@@ -1,4 +1,4 @@
-"""PickPlace: grasp the object from above in bin 1, carry it over the walls, set it in its compartment."""
+"""PickPlace: grasp the object from above in bin 1, carry it over the walls, set it in bin 2."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from sim.observation import Observation
 
 @dataclass(frozen=True)
 class Grasp:
-    """How to take one object: where the grip site goes, which yaws grip it alike, where to let go."""
+    """How to take one object: where the grip site goes, which yaws grip alike, where to let go."""
 
     z_offset: float  # m, grip site above the object's body origin
     yaw_period: float  # rad, yaw symmetry of the grip (0: round, any yaw works)
@@ -24,12 +24,13 @@ class Grasp:
 # object is gripped just under its top, with the palm clear of it. Cereal is gripped across its
 # thin body-y side, the milk carton across the vertical ends of its gable roof; the bread fits
 # the fingers either way and the can is round. Milk and cereal are held more than 4.2 cm above
-# their centre, which robosuite's check already counts as let go: released low, they would
-# succeed still in the hand, so they are let go a little higher.
+# their centre, which robosuite's check already counts as let go: set down, they would succeed
+# still in the hand, so they are let go a little higher. The bread is let go high enough that
+# the palm stays above the compartment walls.
 GRASPS = {
     "Can": Grasp(0.02, 0.0, 0.01),
     "Milk": Grasp(0.06, np.pi, 0.025),
-    "Bread": Grasp(0.005, np.pi / 2, 0.01),
+    "Bread": Grasp(0.005, np.pi / 2, 0.035),
     "Cereal": Grasp(0.055, np.pi, 0.015),
 }
 
@@ -43,6 +44,8 @@ CLEARANCE = 0.03  # m, object bottom above the walls while carried
 PALM_HALF_SPAN = 0.10  # m
 PALM_MARGIN = 0.01  # m
 REACH = 0.80  # m, farthest the hand gets from the robot base (horizontally) pointing down
+# A gripped object's fingers stick out 5 cm from its centre; they go below the compartment walls.
+GOAL_MARGIN = 0.06  # m, goal inside a compartment's edges (1 cm of them is divider)
 RETREAT = 0.10  # m up after release
 GRASP_STEPS = 8  # control steps to close the fingers
 RELEASE_STEPS = 6  # control steps to open them
@@ -72,10 +75,12 @@ class PickPlaceExpert(ScriptedExpert):
         turn = max(turns, key=lambda t: (min(self._palm_clearance(env, heading + t), 0.0), -abs(t)))
         self.rot = rotate_z(self.start_rot, turn)
         raw = env.raw
-        # The far compartments lie partly beyond the arm's reach: aim at their near part.
         base = np.asarray(raw.robots[0].base_pos[:2], dtype=np.float64)
-        offset = raw.target_bin_placements[raw.object_id][:2] - base
-        self.goal_xy = base + offset * min(1.0, REACH / np.linalg.norm(offset))
+        self.goal_xy = np.asarray(raw.target_bin_placements[raw.object_id][:2], dtype=np.float64)
+        if np.linalg.norm(self.goal_xy - base) > REACH:
+            # Out of reach: aim at the compartment's corner nearest the robot instead.
+            half = np.asarray(raw.bin_size[:2]) / 4 - GOAL_MARGIN
+            self.goal_xy = np.clip(base, self.goal_xy - half, self.goal_xy + half)
 
     def _palm_clearance(self, env: SimEnv, heading: float) -> float:
         """Gap (m, less the margin) between the palm's ends over the object and bin 1's walls."""
@@ -84,12 +89,14 @@ class PickPlaceExpert(ScriptedExpert):
         ends = np.abs([rel + PALM_HALF_SPAN * axis, rel - PALM_HALF_SPAN * axis])
         return float(np.min(BIN_INNER_HALF - ends)) - PALM_MARGIN
 
-    def command(
-        self, env: SimEnv, obs: Observation
-    ) -> tuple[np.ndarray, float, np.ndarray | None]:
+    def command(self, env: SimEnv, obs: Observation) -> tuple[np.ndarray, float, np.ndarray | None]:
         m = self.machine
         eef = obs.eef_pos
-        rot = orient(obs.eef_quat, self.rot)
+        rot = orient(obs.eef_quat, self.rot, gain=2.0)
+        if m.phase not in ("approach", "descend", "grasp"):
+            # Holding the grasp yaw while the arm swings to bin 2 can run the wrist joint into its
+            # limit, which then stalls the carry: keep the hand pointing down, let the yaw go.
+            rot[2] = 0.0
         grasp_point = env.object_pos(self.name) + [0.0, 0.0, self.grasp.z_offset]
         if m.phase == "approach":
             target = grasp_point + [0.0, 0.0, HOVER]
@@ -110,7 +117,10 @@ class PickPlaceExpert(ScriptedExpert):
                 self.waypoint = np.array([eef[0], eef[1], self.carry_z])
             return np.zeros(3), CLOSE, rot
         if m.phase in ("lift", "carry", "lower"):
-            if np.linalg.norm(self.waypoint - eef) < REACHED:
+            # Each leg ends on its own axis: a centimetre off elsewhere is harmless here, and the
+            # arm's far reach sometimes leaves one.
+            error = np.abs(self.waypoint - eef)
+            if np.linalg.norm(error[:2] if m.phase == "carry" else error[2:]) < REACHED:
                 if m.phase == "lift":
                     m.go("carry")
                     self.waypoint = np.array([*self.goal_xy, self.carry_z])

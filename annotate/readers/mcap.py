@@ -1,0 +1,356 @@
+"""The MCAP reader: ROS 2 (CDR) and JSON/Foxglove channels -> one canonical `Demo` per file.
+
+A file is one episode. Topics are listed from the summary section (statistics for counts,
+message indexes for time spans) without decoding, then only the role topics are decoded:
+`cdr` channels through mcap_ros2, `json` channels with `json.loads` (Foxglove schemas and
+generic JSON poses). With `ReadOptions.salvage` a truncated file is read record by record up to
+the first damaged one, and the report says how much was kept.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+import zstandard
+from mcap.exceptions import EndOfFile, McapError
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Chunk, Message, MessageIndex, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap_ros2.decoder import DecoderFactory
+
+from annotate.demo import Demo, Source, file_sha256
+from annotate.errors import BadInputError
+from annotate.readers.base import Inspection, ReadOptions
+from annotate.readers.ros_demo import TopicMessages, build_demo
+from annotate.readers.ros_messages import Kind, joint_state, stamp_ns
+from annotate.readers.ros_roles import (
+    Roles,
+    TopicInfo,
+    assign_roles,
+    check_not_empty,
+    missing_reason,
+    stream_info,
+)
+from annotate.topic_map import TopicMap, load_topic_map
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+# What mcap, its decompressors and decoders raise on damaged input (zstd's own error class,
+# lz4's RuntimeError; struct and EOF errors from short records).
+LIBRARY_ERRORS: tuple[type[Exception], ...] = (
+    McapError,
+    zstandard.ZstdError,
+    struct.error,
+    EOFError,
+    OSError,
+    ValueError,
+    KeyError,
+    IndexError,
+    TypeError,
+    RuntimeError,
+    AssertionError,
+    MemoryError,
+    ArithmeticError,  # OverflowError from absurd lengths in damaged records
+)
+_SALVAGE_HINT = "; the file may be truncated: pass --salvage to read its complete chunks"
+
+
+def _reason(err: BaseException) -> str:
+    return " ".join(str(err).split()) or type(err).__name__
+
+
+@contextmanager
+def _boundary(path: Path, salvage: bool) -> Iterator[None]:
+    try:
+        yield
+    except LIBRARY_ERRORS as err:
+        hint = "" if salvage else _SALVAGE_HINT
+        raise BadInputError(str(path), f"cannot read MCAP: {_reason(err)}{hint}") from err
+
+
+@dataclass(frozen=True)
+class _Listing:
+    """What a file holds, per channel id; `messages` only after a salvaging scan."""
+
+    schemas: Mapping[int, Schema]
+    channels: Mapping[int, Channel]
+    counts: Mapping[int, int]
+    spans: Mapping[int, tuple[int, int]]
+    first: Mapping[int, Message] = field(default_factory=dict)
+    messages: Sequence[Message] | None = None
+    warnings: tuple[str, ...] = ()
+
+    def schema(self, channel: Channel) -> Schema | None:
+        return self.schemas.get(channel.schema_id)
+
+    def type_of(self, channel: Channel) -> str:
+        schema = self.schema(channel)
+        return schema.name if schema is not None else channel.message_encoding
+
+    def json_fields(self, channel: Channel) -> frozenset[str]:
+        schema = self.schema(channel)
+        if channel.message_encoding != "json" or schema is None or schema.encoding != "jsonschema":
+            return frozenset()
+        try:
+            properties = json.loads(schema.data).get("properties", {})
+        except (ValueError, AttributeError):
+            return frozenset()
+        return frozenset(properties) if isinstance(properties, dict) else frozenset()
+
+    def topic_infos(self) -> list[TopicInfo]:
+        infos: dict[str, TopicInfo] = {}
+        for cid, channel in self.channels.items():
+            count = self.counts.get(cid, 0)
+            if channel.topic in infos:  # one topic over several channels
+                old = infos[channel.topic]
+                infos[channel.topic] = TopicInfo(old.topic, old.type, old.count + count)
+            else:
+                infos[channel.topic] = TopicInfo(
+                    channel.topic, self.type_of(channel), count, self.json_fields(channel)
+                )
+        return list(infos.values())
+
+
+def _cut_short(err: BaseException) -> bool:
+    return isinstance(err, EndOfFile | struct.error | EOFError)
+
+
+def _linear(handle: IO[bytes], path: Path, salvage: bool, keep: bool) -> _Listing:
+    """Scan records in file order; with `salvage`, stop at the first damaged record."""
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    counts: dict[int, int] = {}
+    spans: dict[int, tuple[int, int]] = {}
+    first: dict[int, Message] = {}
+    kept: list[Message] = []
+    chunks = 0
+    handle.seek(0)
+    stream = StreamReader(handle, emit_chunks=True, validate_crcs=True)
+
+    def take(record: object) -> None:
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, Message) and record.channel_id in channels:
+            cid, time = record.channel_id, record.log_time
+            counts[cid] = counts.get(cid, 0) + 1
+            low, high = spans.get(cid, (time, time))
+            spans[cid] = (min(low, time), max(high, time))
+            first.setdefault(cid, record)
+            if keep:
+                kept.append(record)
+
+    good = 0  # end of the last whole record: what a salvage keeps
+    try:
+        for record in stream.records:
+            if isinstance(record, Chunk):
+                # A chunk counts only once it is whole and its CRC matches.
+                for inner in breakup_chunk(record, validate_crc=True):
+                    take(inner)
+                chunks += 1
+            else:
+                take(record)
+            good = handle.tell()
+    except LIBRARY_ERRORS as err:
+        if not salvage:
+            raise
+        reason = "the file ends inside a record" if _cut_short(err) else _reason(err)
+        warning = (
+            f"salvaged {sum(counts.values())} messages in {chunks} complete chunks "
+            f"(the first {good} of {path.stat().st_size} bytes) of a damaged MCAP: {reason}"
+        )
+        return _Listing(schemas, channels, counts, spans, first, kept, (warning,))
+    return _Listing(schemas, channels, counts, spans, first, kept if keep else None)
+
+
+def _indexed(handle: IO[bytes], path: Path) -> _Listing | None:
+    """Counts from the summary statistics, spans from the message indexes; None without."""
+    try:
+        summary = SeekingReader(handle, validate_crcs=True).get_summary()
+    except LIBRARY_ERRORS as err:
+        raise BadInputError(
+            str(path), f"no valid footer at the end of the MCAP ({_reason(err)}){_SALVAGE_HINT}"
+        ) from err
+    if summary is None or summary.statistics is None or not summary.chunk_indexes:
+        return None
+    spans: dict[int, tuple[int, int]] = {}
+    for chunk_index in summary.chunk_indexes:
+        for cid, offset in chunk_index.message_index_offsets.items():
+            handle.seek(offset)
+            record = next(StreamReader(handle, skip_magic=True).records)
+            if not isinstance(record, MessageIndex) or not record.records:
+                continue
+            times = [time for time, _ in record.records]
+            low, high = spans.get(cid, (min(times), max(times)))
+            spans[cid] = (min(low, *times), max(high, *times))
+    counts = dict(summary.statistics.channel_message_counts)
+    return _Listing(summary.schemas, summary.channels, counts, spans)
+
+
+def _listing(handle: IO[bytes], path: Path, salvage: bool, keep: bool) -> _Listing:
+    head = handle.read(len(MCAP_MAGIC))
+    if head != MCAP_MAGIC:
+        if not head:
+            raise BadInputError(str(path), "empty file")
+        if MCAP_MAGIC.startswith(head):
+            raise BadInputError(str(path), f"truncated MCAP: {len(head)} bytes, inside its magic")
+        raise BadInputError(str(path), "not an MCAP file (wrong magic bytes)")
+    handle.seek(0)
+    if not salvage:
+        listing = _indexed(handle, path)
+        if listing is not None:
+            return listing
+    return _linear(handle, path, salvage, keep)
+
+
+class _Decoders:
+    """One decoder per channel: mcap_ros2 for `cdr`, `json.loads` for `json`."""
+
+    def __init__(self, listing: _Listing) -> None:
+        self.listing = listing
+        self.factory = DecoderFactory()
+        self.cache: dict[int, Any] = {}
+
+    def decode(self, message: Message) -> Any:
+        channel = self.listing.channels[message.channel_id]
+        if channel.message_encoding == "json":
+            return json.loads(message.data)
+        decoder = self.cache.get(channel.id)
+        if decoder is None:
+            schema = self.listing.schema(channel)
+            decoder = self.factory.decoder_for(channel.message_encoding, schema)
+            if decoder is None:
+                encoding = schema.encoding if schema else "none"
+                raise McapError(
+                    f"unsupported encoding {channel.message_encoding!r} (schema {encoding!r}); "
+                    "only ROS 2 cdr (ros2msg) and json are read"
+                )
+            self.cache[channel.id] = decoder
+        return decoder(message.data)
+
+
+def _messages(handle: IO[bytes], listing: _Listing, topics: set[str]) -> Iterator[Message]:
+    if listing.messages is not None:
+        wanted = {cid for cid, ch in listing.channels.items() if ch.topic in topics}
+        yield from (m for m in listing.messages if m.channel_id in wanted)
+        return
+    handle.seek(0)
+    reader = SeekingReader(handle, validate_crcs=True)
+    for _, _, message in reader.iter_messages(topics=sorted(topics), log_time_order=False):
+        yield message
+
+
+def _joint_names(
+    handle: IO[bytes], listing: _Listing, infos: Sequence[TopicInfo]
+) -> dict[str, tuple[str, ...]]:
+    """Names of the first message of each JointState topic (skipped when undecodable)."""
+    decoders = _Decoders(listing)
+    names: dict[str, tuple[str, ...]] = {}
+    for info in infos:
+        if info.kind is not Kind.JOINT_STATE or info.count == 0:
+            continue
+        first = next(
+            (m for cid, m in listing.first.items() if listing.channels[cid].topic == info.topic),
+            None,
+        )
+        try:
+            first = first or next(_messages(handle, listing, {info.topic}), None)
+            if first is not None:
+                names[info.topic] = joint_state(decoders.decode(first))[0]
+        except (*LIBRARY_ERRORS, BadInputError):
+            continue  # inspect reports the topic anyway; reading it names the error
+    return names
+
+
+def _decode_topics(
+    handle: IO[bytes], path: Path, listing: _Listing, topics: set[str]
+) -> dict[str, TopicMessages]:
+    decoders = _Decoders(listing)
+    stamps: dict[str, list[int]] = {t: [] for t in topics}
+    decoded: dict[str, list[Any]] = {t: [] for t in topics}
+    for message in _messages(handle, listing, topics):
+        topic = listing.channels[message.channel_id].topic
+        try:
+            value = decoders.decode(message)
+            stamps[topic].append(stamp_ns(value, message.log_time))
+        except LIBRARY_ERRORS as err:
+            reason = f"cannot decode message logged at {message.log_time} ns: {_reason(err)}"
+            raise BadInputError(str(path), reason, topic=topic) from err
+        decoded[topic].append(value)
+    types = {ch.topic: listing.type_of(ch) for ch in listing.channels.values()}
+    return {
+        t: TopicMessages(t, types.get(t, ""), np.array(stamps[t], dtype=np.int64), decoded[t])
+        for t in topics
+    }
+
+
+def _roles(
+    handle: IO[bytes], listing: _Listing, topic_map: TopicMap
+) -> tuple[list[TopicInfo], Roles]:
+    infos = listing.topic_infos()
+    return infos, assign_roles(infos, topic_map, _joint_names(handle, listing, infos))
+
+
+class McapReader:
+    """`.mcap` files written by ROS 2 (`ros2 bag record -s mcap`), Foxglove or our recorder."""
+
+    name = "mcap"
+
+    def probe(self, path: Path) -> bool:
+        if not path.is_file():
+            return False
+        with open(path, "rb") as handle:
+            head = handle.read(len(MCAP_MAGIC))
+        return head == MCAP_MAGIC or (not head and path.suffix.lower() == ".mcap")
+
+    def episodes(self, path: Path, options: ReadOptions) -> Iterator[Demo]:
+        topic_map = load_topic_map(options.topic_map)
+        with _boundary(path, options.salvage), open(path, "rb") as handle:
+            listing = _listing(handle, path, options.salvage, keep=options.salvage)
+            check_not_empty(str(path), listing.topic_infos(), listing.warnings)
+            _, roles = _roles(handle, listing, topic_map)
+            if roles.missing():
+                raise BadInputError(
+                    str(path), "; ".join([missing_reason(roles), *listing.warnings])
+                )
+            wanted = {*roles.stream_topics(), *([roles.instruction] if roles.instruction else [])}
+            topics = _decode_topics(handle, path, listing, wanted)
+            source = Source(str(path), self.name, file_sha256(path), path.name)
+            demo = build_demo(source, roles, topics, topic_map, options, listing.warnings)
+        yield demo
+
+    def inspect(self, path: Path, options: ReadOptions) -> Inspection:
+        topic_map = load_topic_map(options.topic_map)
+        with _boundary(path, options.salvage), open(path, "rb") as handle:
+            listing = _listing(handle, path, options.salvage, keep=False)
+            infos, roles = _roles(handle, listing, topic_map)
+        by_topic: dict[str, tuple[int, int]] = {}
+        for cid, (low, high) in listing.spans.items():
+            if cid not in listing.channels:
+                continue  # an index naming no channel: a damaged summary
+            topic = listing.channels[cid].topic
+            old = by_topic.get(topic, (low, high))
+            by_topic[topic] = (min(old[0], low), max(old[1], high))
+        topic_roles = roles.topic_roles()
+        streams = []
+        for info in sorted(infos, key=lambda i: i.topic):
+            low, high = by_topic.get(info.topic, (0, 0))
+            streams.append(stream_info(info, low, high, topic_roles.get(info.topic)))
+        unsupported = sorted(
+            {
+                ch.message_encoding
+                for ch in listing.channels.values()
+                if ch.message_encoding not in ("cdr", "json")
+            }
+        )
+        notes = [*listing.warnings, *roles.notes]
+        if unsupported:
+            notes.append(f"channels with unsupported encodings {unsupported} are listed only")
+        return Inspection(str(path), self.name, 1, tuple(streams), roles.missing(), tuple(notes))

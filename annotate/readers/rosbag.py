@@ -1,0 +1,363 @@
+"""The ROS bag readers: ROS 1 `.bag` files and ROS 2 bag folders (sqlite3 or mcap storage).
+
+A bag (file or folder, split bags included) is one episode. Topics are listed with the raw
+rosbags readers, which need no message types, so `inspect` works on any valid bag; messages are
+decoded through `rosbags.highlevel.AnyReader`, with the `ReadOptions.typestore` for bags that
+carry no message definitions. A rosbag2 storage that yields fewer messages than its
+metadata.yaml promises was cut short and is refused.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import struct
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path, PurePath
+from typing import Any, Literal
+
+import apsw
+import numpy as np
+import yaml
+from rosbags import rosbag1, rosbag2
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.interfaces import Connection
+from rosbags.serde import SerdeError
+from rosbags.typesys import Stores, TypesysError, get_typestore
+from rosbags.typesys.store import Typestore
+
+try:  # the zstd rosbags decompresses mcap chunks with (stdlib from Python 3.14)
+    from compression.zstd import ZstdError  # type: ignore[import-not-found]
+except ImportError:
+    from backports.zstd import ZstdError
+
+from annotate.demo import Demo, Source, file_sha256
+from annotate.errors import BadInputError
+from annotate.readers.base import Inspection, ReadOptions
+from annotate.readers.ros_demo import TopicMessages, build_demo
+from annotate.readers.ros_messages import Kind, canonical_type, joint_state, stamp_ns
+from annotate.readers.ros_roles import (
+    TopicInfo,
+    assign_roles,
+    check_not_empty,
+    missing_reason,
+    stream_info,
+)
+from annotate.topic_map import load_topic_map
+
+BagFormat = Literal["rosbag1", "rosbag2"]
+ROSBAG1_MAGIC = b"#ROSBAG V2.0\n"
+SQLITE_MAGIC = b"SQLite format 3\x00"
+METADATA = "metadata.yaml"
+# What rosbags and its storage back ends raise on damaged bags (apsw, rosbags' sqlite binding,
+# for .db3 files; the mcap storage's struct/EOF/zstd errors; lz4 for compressed ROS 1 chunks).
+LIBRARY_ERRORS: tuple[type[Exception], ...] = (
+    AnyReaderError,
+    rosbag1.ReaderError,
+    rosbag2.ReaderError,
+    SerdeError,
+    TypesysError,
+    apsw.Error,
+    ZstdError,
+    sqlite3.Error,
+    yaml.YAMLError,
+    struct.error,
+    EOFError,
+    OSError,
+    ValueError,
+    KeyError,
+    IndexError,
+    TypeError,
+    AttributeError,
+    RuntimeError,
+    AssertionError,
+    MemoryError,
+    ArithmeticError,  # OverflowError from absurd lengths in damaged records
+)
+_NO_DEFINITIONS = "no type definitions"
+
+
+def _reason(err: BaseException) -> str:
+    # rosbags quotes whole message definitions in parse errors: keep the line readable.
+    text = " ".join(str(err).split()) or type(err).__name__
+    return text if len(text) <= 240 else text[:237] + "..."
+
+
+@contextmanager
+def _boundary(path: Path, what: str) -> Iterator[None]:
+    try:
+        yield
+    except LIBRARY_ERRORS as err:
+        raise BadInputError(str(path), f"cannot read {what}: {_reason(err)}") from err
+
+
+def bag_path(path: Path) -> Path:
+    """The bag a path stands for: a storage file inside a rosbag2 folder means the folder."""
+    if path.is_file() and path.suffix != ".bag" and (path.parent / METADATA).is_file():
+        return path.parent
+    return path
+
+
+def typestore_for(path: Path, name: str | None) -> Typestore | None:
+    """The rosbags type store named by `--typestore` ("ros2_humble", "ROS1_NOETIC")."""
+    if name is None:
+        return None
+    try:
+        return get_typestore(Stores(name.lower()))
+    except ValueError as err:
+        known = ", ".join(s.value for s in Stores if s not in (Stores.EMPTY, Stores.LATEST))
+        raise BadInputError(str(path), f"unknown typestore {name!r}; known: {known}") from err
+
+
+def _raw_reader(path: Path, fmt: BagFormat) -> rosbag1.Reader | rosbag2.Reader:
+    return rosbag1.Reader(path) if fmt == "rosbag1" else rosbag2.Reader(path)
+
+
+def _bag_info(bag: Path) -> dict[str, Any]:
+    """metadata.yaml's `rosbag2_bagfile_information` (errors are the caller's to translate)."""
+    info = yaml.safe_load((bag / METADATA).read_text(encoding="utf-8"))
+    info = info["rosbag2_bagfile_information"]
+    if not isinstance(info, dict):
+        raise ValueError(f"{METADATA} holds no rosbag2_bagfile_information mapping")
+    return info
+
+
+def _storage_files(bag: Path, info: dict[str, Any]) -> list[Path]:
+    return [bag / PurePath(name).name for name in info["relative_file_paths"]]
+
+
+def storage_paths(bag: Path) -> list[Path]:
+    """What to hand AnyReader: the bag, or an uncompressed mcap-storage bag's .mcap files.
+
+    rosbags matches a folder's messages to metadata.yaml's topics by QoS profile too; when a
+    recorder wrote other QoS into the .mcap than into metadata.yaml (ros2/rosbag2's own talker
+    test bag) the folder reads as empty, while the storage files read fine on their own.
+    """
+    if not bag.is_dir():
+        return [bag]
+    info = _bag_info(bag)
+    compressed = str(info.get("compression_mode") or "").lower() not in ("", "none")
+    if info.get("storage_identifier") != "mcap" or compressed:
+        return [bag]
+    return _storage_files(bag, info)
+
+
+def _topic_infos(connections: Sequence[Connection]) -> list[TopicInfo]:
+    """One entry per topic: ROS 1 bags hold a connection per publisher (/tf from ten nodes)."""
+    infos: dict[str, TopicInfo] = {}
+    for conn in connections:
+        msgtype = canonical_type(conn.msgtype)
+        old = infos.get(conn.topic)
+        count = conn.msgcount + (old.count if old else 0)
+        infos[conn.topic] = TopicInfo(conn.topic, msgtype if old is None else old.type, count)
+    return list(infos.values())
+
+
+def _spans(reader: rosbag1.Reader | rosbag2.Reader) -> dict[str, tuple[int, int]]:
+    """First and last log time per topic: ROS 1 from its index, rosbag2 by a raw pass."""
+    spans: dict[str, tuple[int, int]] = {}
+
+    def add(topic: str, low: int, high: int) -> None:
+        old = spans.get(topic, (low, high))
+        spans[topic] = (min(old[0], low), max(old[1], high))
+
+    if isinstance(reader, rosbag1.Reader):
+        for conn in reader.connections:
+            times = [entry.time for entry in reader.indexes.get(conn.id, [])]
+            if times:
+                add(conn.topic, min(times), max(times))
+    else:
+        for conn, time, _ in reader.messages():
+            add(conn.topic, time, time)
+    return spans
+
+
+def check_sqlite_size(path: Path) -> None:
+    """Refuse a .db3 shorter than its header says: sqlite reads a cut file's lost tail pages
+    as empty, so a cut that spares the messages' pages would otherwise go unnoticed."""
+    with open(path, "rb") as handle:
+        header = handle.read(100)
+    if len(header) < 100 or not header.startswith(SQLITE_MAGIC):
+        raise BadInputError(str(path), "not an SQLite database (truncated or damaged .db3)")
+    page_size = int.from_bytes(header[16:18], "big")
+    page_size = 65536 if page_size == 1 else page_size
+    pages = int.from_bytes(header[28:32], "big")
+    # The page count is trusted only when the writer kept it current (SQLite file format,
+    # "in-header database size": valid-for number == change counter).
+    current = header[92:96] == header[24:28]
+    size = path.stat().st_size
+    if current and pages and size < pages * page_size:
+        raise BadInputError(
+            str(path), f"truncated .db3: {size} bytes, its header says {pages * page_size}"
+        )
+
+
+def _sqlite_files(bag: Path) -> list[Path]:
+    if bag.is_file():
+        return [bag] if bag.suffix == ".db3" else []
+    info = _bag_info(bag)
+    if info.get("storage_identifier") != "sqlite3":
+        return []
+    # A missing file is left to rosbags, which names every missing one.
+    return [file for file in _storage_files(bag, info) if file.exists()]
+
+
+def _rosbag2_spans(bag: Path) -> dict[str, tuple[int, int]]:
+    spans: dict[str, tuple[int, int]] = {}
+    for path in storage_paths(bag):
+        with rosbag2.Reader(path) as reader:
+            for topic, (low, high) in _spans(reader).items():
+                old = spans.get(topic, (low, high))
+                spans[topic] = (min(old[0], low), max(old[1], high))
+    return spans
+
+
+class _Decoder:
+    """AnyReader over one bag, opened with the typestore fallback."""
+
+    def __init__(self, reader: AnyReader) -> None:
+        self.reader = reader
+
+    def connections(self, topics: set[str]) -> list[Connection]:
+        return [c for c in self.reader.connections if c.topic in topics]
+
+    def first(self, topic: str) -> Any | None:
+        for conn, _, raw in self.reader.messages(connections=self.connections({topic})):
+            return self.reader.deserialize(raw, conn.msgtype)
+        return None
+
+    def joint_names(self, infos: Sequence[TopicInfo]) -> dict[str, tuple[str, ...]]:
+        names: dict[str, tuple[str, ...]] = {}
+        for info in infos:
+            if info.kind is Kind.JOINT_STATE and info.count > 0:
+                first = self.first(info.topic)
+                if first is not None:
+                    names[info.topic] = joint_state(first)[0]
+        return names
+
+
+@contextmanager
+def _any_reader(path: Path, typestore: Typestore | None) -> Iterator[_Decoder]:
+    try:
+        reader = AnyReader(storage_paths(path), default_typestore=typestore)
+        reader.open()
+    except AnyReaderError as err:
+        if _NO_DEFINITIONS in str(err).lower():
+            raise BadInputError(
+                str(path),
+                "the bag has no embedded message definitions: pass --typestore "
+                "(e.g. ros2_humble, ros1_noetic) to decode it",
+            ) from err
+        raise
+    try:
+        yield _Decoder(reader)
+    finally:
+        reader.close()
+
+
+class RosbagReader:
+    """ROS 1 bags (name "rosbag1") or ROS 2 bags (name "rosbag2"): one instance per format."""
+
+    def __init__(self, name: BagFormat = "rosbag2") -> None:
+        if name not in ("rosbag1", "rosbag2"):
+            raise ValueError(f"RosbagReader is rosbag1 or rosbag2, not {name!r}")
+        self.name: BagFormat = name
+
+    def probe(self, path: Path) -> bool:
+        if self.name == "rosbag2":
+            if path.is_dir():
+                return (path / METADATA).is_file()
+            return path.is_file() and (path.suffix == ".db3" or _head(path) == SQLITE_MAGIC)
+        return path.is_file() and (
+            _head(path).startswith(ROSBAG1_MAGIC) or path.suffix.lower() == ".bag"
+        )
+
+    def _listing(self, bag: Path) -> tuple[list[TopicInfo], dict[str, tuple[int, int]]]:
+        if bag.is_file() and bag.stat().st_size == 0:
+            raise BadInputError(str(bag), "empty file")
+        with _boundary(bag, self.name):
+            if self.name == "rosbag2":
+                for storage in _sqlite_files(bag):
+                    check_sqlite_size(storage)
+            with _raw_reader(bag, self.name) as reader:
+                infos = _topic_infos(reader.connections)
+                if self.name == "rosbag1":
+                    return infos, _spans(reader)
+            return infos, _rosbag2_spans(bag)
+
+    def episodes(self, path: Path, options: ReadOptions) -> Iterator[Demo]:
+        topic_map = load_topic_map(options.topic_map)
+        bag = bag_path(path)
+        infos, _ = self._listing(bag)
+        check_not_empty(str(bag), infos)
+        # Decide what is missing from the types alone, so a bag we cannot decode (service
+        # types rosbags cannot parse, no definitions) still says which roles it lacks.
+        roles = assign_roles(infos, topic_map)
+        if roles.missing():
+            raise BadInputError(str(bag), missing_reason(roles))
+        typestore = typestore_for(bag, options.typestore)
+        with _boundary(bag, self.name), _any_reader(bag, typestore) as decoder:
+            roles = assign_roles(infos, topic_map, decoder.joint_names(infos))
+            if roles.missing():
+                raise BadInputError(str(bag), missing_reason(roles))
+            wanted = {*roles.stream_topics(), *([roles.instruction] if roles.instruction else [])}
+            promised = {info.topic: info.count for info in infos}
+            topics = self._decode(bag, decoder, wanted, promised)
+        source = Source(str(bag), self.name, file_sha256(bag), bag.name)
+        yield build_demo(source, roles, topics, topic_map, options)
+
+    def _decode(
+        self, bag: Path, decoder: _Decoder, wanted: set[str], promised: dict[str, int]
+    ) -> dict[str, TopicMessages]:
+        stamps: dict[str, list[int]] = {t: [] for t in wanted}
+        messages: dict[str, list[Any]] = {t: [] for t in wanted}
+        connections = decoder.connections(wanted)
+        for conn, time, raw in decoder.reader.messages(connections=connections):
+            try:
+                message = decoder.reader.deserialize(raw, conn.msgtype)
+                stamps[conn.topic].append(stamp_ns(message, time))
+            except LIBRARY_ERRORS as err:
+                reason = f"cannot decode message logged at {time} ns: {_reason(err)}"
+                raise BadInputError(str(bag), reason, topic=conn.topic) from err
+            messages[conn.topic].append(message)
+        if self.name == "rosbag2":
+            # rosbag2 counts come from metadata.yaml: a storage file cut short reads "fine"
+            # as long as sqlite finds intact pages, so compare.
+            for topic in wanted:
+                if len(messages[topic]) < promised.get(topic, 0):
+                    raise BadInputError(
+                        str(bag),
+                        f"{METADATA} promises {promised[topic]} messages, the storage holds "
+                        f"{len(messages[topic])} (truncated bag?)",
+                        topic=topic,
+                    )
+        types = {c.topic: canonical_type(c.msgtype) for c in connections}
+        return {
+            t: TopicMessages(t, types.get(t, ""), np.array(stamps[t], dtype=np.int64), messages[t])
+            for t in wanted
+        }
+
+    def inspect(self, path: Path, options: ReadOptions) -> Inspection:
+        topic_map = load_topic_map(options.topic_map)
+        bag = bag_path(path)
+        infos, spans = self._listing(bag)
+        notes: list[str] = []
+        try:
+            typestore = typestore_for(bag, options.typestore)
+            with _boundary(bag, self.name), _any_reader(bag, typestore) as decoder:
+                roles = assign_roles(infos, topic_map, decoder.joint_names(infos))
+        except BadInputError as err:
+            # Listing worked, decoding does not: report the topics by type alone.
+            notes.append(f"messages not decoded ({err.reason}); roles from message types only")
+            roles = assign_roles(infos, topic_map)
+        topic_roles = roles.topic_roles()
+        streams = tuple(
+            stream_info(info, *spans.get(info.topic, (0, 0)), topic_roles.get(info.topic))
+            for info in sorted(infos, key=lambda i: i.topic)
+        )
+        return Inspection(str(bag), self.name, 1, streams, roles.missing(), (*notes, *roles.notes))
+
+
+def _head(path: Path) -> bytes:
+    with open(path, "rb") as handle:
+        return handle.read(16)
