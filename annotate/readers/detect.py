@@ -65,7 +65,7 @@ def iter_inputs(root: Path) -> Iterator[Path]:
     A bag or dataset folder is one input (its files are not visited separately); sidecars,
     indexes and notes are skipped.
     """
-    if not root.is_dir():
+    if not root.is_dir() or is_rosbag2(root) or is_lerobot(root):
         yield root
         return
     for child in sorted(root.iterdir()):

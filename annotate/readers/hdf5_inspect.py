@@ -156,8 +156,10 @@ def inspect_file(path: Path, options: ReadOptions, fmt: str) -> Inspection:
                 timed_all = False
     timed = timed_all and duration > 0
     rate = intervals / duration if timed else info.control_freq
+    rate = rate if rate > 0 else 1.0
     streams = [
-        StreamInfo(name, summary.type, summary.count, rate, 0.0, 0.0, role)
+        # Demos are separate recordings with no common clock: the span is their total duration.
+        StreamInfo(name, summary.type, summary.count, rate, 0.0, summary.count / rate, role)
         for name, summary in sorted(summaries.items())
         for role in (sorted(roles[name]) if name in roles else [None])
     ]

@@ -320,7 +320,8 @@ class McapReader:
                 raise BadInputError(
                     str(path), "; ".join([missing_reason(roles), *listing.warnings])
                 )
-            wanted = {*roles.stream_topics(), *([roles.instruction] if roles.instruction else [])}
+            texts = [t for t in (roles.instruction, roles.task) if t]
+            wanted = {*roles.stream_topics(), *texts}
             topics = _decode_topics(handle, path, listing, wanted)
             source = Source(str(path), self.name, file_sha256(path), path.name)
             demo = build_demo(source, roles, topics, topic_map, options, listing.warnings)

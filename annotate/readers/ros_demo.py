@@ -204,7 +204,7 @@ def _synchronise(
 
 
 def _texts(roles: Roles, b: _Builder, notes: list[str]) -> tuple[str, str]:
-    """(instruction, task): topic map text, the instruction topic, the file name."""
+    """(instruction, task): topic map texts, the instruction and task topics, the file name."""
     instruction = roles.instruction_text
     if instruction is None and roles.instruction in b.topics:
         every = np.arange(len(b.topics[roles.instruction].messages))
@@ -213,7 +213,11 @@ def _texts(roles: Roles, b: _Builder, notes: list[str]) -> tuple[str, str]:
     if not instruction:
         instruction = ""
         notes.append("no language instruction (topic or topic map text): using ''")
-    task = roles.task_text or (slugify(instruction) if instruction else "")
+    task = roles.task_text
+    if task is None and roles.task in b.topics:
+        every = np.arange(len(b.topics[roles.task].messages))
+        task = next((slugify(t) for t in b.convert(roles.task, every, to_text) if t.strip()), None)
+    task = task or (slugify(instruction) if instruction else "")
     where = Path(b.source.path)
     return instruction, task or task_from_stem(where.name if where.is_dir() else where.stem)
 

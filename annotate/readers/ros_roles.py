@@ -10,8 +10,9 @@ Autodetection (for what the topic map leaves out):
   the recording);
 - a vector topic (multi-array, twist) whose name mentions action/command -> action, and one
   whose name mentions gripper -> gripper when no JointState has finger joints;
-- a String topic -> instruction (a name with instruction/task/language/prompt wins; several
-  unnamed ones are ambiguous and left out).
+- a String topic whose last name part is task_name/task_id/name -> task (the recorder's
+  /task/name); another String topic -> instruction (a name with instruction/task/language/prompt
+  wins; several unnamed ones are ambiguous and left out).
 """
 
 from __future__ import annotations
@@ -61,6 +62,7 @@ class Roles:
     action: str | None = None
     action_field: str | None = None
     instruction: str | None = None
+    task: str | None = None
     instruction_text: str | None = None
     task_text: str | None = None
     notes: tuple[str, ...] = ()
@@ -74,7 +76,7 @@ class Roles:
         pairs = [(f"camera:{name}", topic) for name, topic in self.cameras.items()]
         pairs += [
             (role, getattr(self, role))
-            for role in ("eef_pose", "joints", "gripper", "action", "instruction")
+            for role in ("eef_pose", "joints", "gripper", "action", "instruction", "task")
         ]
         roles: dict[str, list[str]] = {}
         for role, topic in pairs:
@@ -83,7 +85,7 @@ class Roles:
         return {topic: "+".join(names) for topic, names in roles.items()}
 
     def stream_topics(self) -> tuple[str, ...]:
-        """The topics synchronised into the demo (every role but the instruction), once each."""
+        """The topics synchronised into the demo (every role but the texts), once each."""
         topics = [*self.cameras.values(), self.eef_pose, self.joints, self.gripper, self.action]
         return tuple(dict.fromkeys(t for t in topics if t is not None))
 
@@ -103,6 +105,7 @@ _GENERIC_CAMERA_PARTS = {
 }
 _EEF_WORDS = ("eef", "ee_", "end_effector", "tcp", "tool", "hand")
 _INSTRUCTION_WORDS = ("instruction", "task", "language", "prompt")
+_TASK_NAMES = ("task_name", "task_id", "name")
 _ACTION_WORDS = ("action", "command", "cmd")
 
 
@@ -230,9 +233,16 @@ def assign_roles(
         ]
         action = commands[0].topic if commands else None
 
+    strings = by_kind.get(Kind.STRING, [])
+    # A String topic named for the task id (the recorder's /task/name) names the task, and is
+    # never the instruction, even where the topic map gives the task.
+    named_task = [s.topic for s in strings if s.topic.rstrip("/").split("/")[-1] in _TASK_NAMES]
+    task = _mapped("task", topic_map.task, topics, notes)
+    if topic_map.task is None:
+        task = named_task[0] if named_task else None
+    strings = [s for s in strings if s.topic != task and s.topic not in named_task]
     instruction = _mapped("instruction", topic_map.instruction, topics, notes)
     if topic_map.instruction is None:
-        strings = by_kind.get(Kind.STRING, [])
         named = [s for s in strings if any(w in s.topic.lower() for w in _INSTRUCTION_WORDS)]
         if named or len(strings) == 1:
             instruction = (named or strings)[0].topic
@@ -251,6 +261,7 @@ def assign_roles(
         action=action,
         action_field=topic_map.action.field if topic_map.action else None,
         instruction=instruction,
+        task=task,
         instruction_text=topic_map.instruction.text if topic_map.instruction else None,
         task_text=topic_map.task.text if topic_map.task else None,
         notes=tuple(notes),

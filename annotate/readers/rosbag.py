@@ -300,7 +300,8 @@ class RosbagReader:
             roles = assign_roles(infos, topic_map, decoder.joint_names(infos))
             if roles.missing():
                 raise BadInputError(str(bag), missing_reason(roles))
-            wanted = {*roles.stream_topics(), *([roles.instruction] if roles.instruction else [])}
+            texts = [t for t in (roles.instruction, roles.task) if t]
+            wanted = {*roles.stream_topics(), *texts}
             promised = {info.topic: info.count for info in infos}
             topics = self._decode(bag, decoder, wanted, promised)
         source = Source(str(bag), self.name, file_sha256(bag), bag.name)

@@ -37,6 +37,7 @@ HAND_SPEED = 0.012  # m per step the hand moves at a full position command
 TURN_MAX = 0.5  # rotation command cap: turning faster swings the hand up to 12 cm off its path
 TURN_SPEED = 0.048  # rad per step the hand turns at TURN_MAX
 STALLED = 0.002  # m per step: a descending hand this slow rests on the nut or the table
+YAW_TOL = 0.1  # rad, nut yaw error accepted before inserting; the square hole clears ~0.3 rad
 ALIGN_TOL = 0.004  # m, nut-centre-to-peg xy error accepted before inserting
 ALIGN_GAIN = 0.2  # per step, integral action on that error: a stretched arm falls short
 FORWARD_ARC = 1.45  # rad, a handle heading within this of +x puts the peg out of the hand's reach
@@ -49,6 +50,17 @@ PEGS = {"SquareNut": "peg1", "RoundNut": "peg2"}
 
 def _turn(eef_quat: np.ndarray, target: np.ndarray) -> np.ndarray:
     return np.clip(orient(eef_quat, target), -TURN_MAX, TURN_MAX)
+
+
+def _paced(eef: np.ndarray, target: np.ndarray, turn: float) -> np.ndarray:
+    """Position command slowed to arrive with a `turn` (rad) still to make.
+
+    A hand that arrived first would wait, still, inside its phase: a segmenter would see a stop
+    there but no phase change.
+    """
+    steps = max(abs(turn) / TURN_SPEED, 1.0)
+    pace = np.clip(np.linalg.norm(target - eef) / HAND_SPEED / steps, 0.15, 1.0)
+    return servo(eef, target, max_step=pace)
 
 
 def _wrap(angle: float, period: float = 2 * np.pi) -> float:
@@ -76,12 +88,10 @@ class NutAssemblyExpert(ScriptedExpert):
         nut_yaw = _wrap(yaw_of(env.object_quat(self.nut)))
         if self.nut == "RoundNut":
             ends = (min(nut_yaw, -FORWARD_ARC), max(nut_yaw, FORWARD_ARC))
-            turns = [end - nut_yaw for end in ends]
-            costs = [0.0, 0.0]
+            targets = [(end - nut_yaw, 0.0) for end in ends]
         else:
             # Handle back (yaw pi) keeps the hand nearest; sideways stretches the arm.
-            turns = [_wrap(q * np.pi / 2 - nut_yaw) for q in (1, 2, 3)]
-            costs = [SIDEWAYS, 0.0, SIDEWAYS]
+            targets = [(_wrap(q * np.pi / 2 - nut_yaw), SIDEWAYS * (q != 2)) for q in (1, 2, 3)]
         base = _wrap(nut_yaw - yaw_of(obs.eef_quat), np.pi)
         # Joint 7 turns against the hand's world yaw and with joint 1, which points the arm.
         robot = env.raw.sim.data.body_xpos[env.raw.sim.model.body_name2id("robot0_base")]
@@ -89,7 +99,7 @@ class NutAssemblyExpert(ScriptedExpert):
         at_nut = obs.joints[6] + heading[1] - heading[0]
         at_peg = obs.joints[6] + np.arctan2(*(self.peg - robot)[1::-1]) - heading[0]
         best = (np.inf, base, 0.0)
-        for k, m, (turn, cost) in itertools.product((-1, 0, 1), (-1, 0, 1), zip(turns, costs)):
+        for k, m, (turn, cost) in itertools.product((-1, 0, 1), (-1, 0, 1), targets):
             grasp, carry = base + k * np.pi, turn + 2 * np.pi * m
             wrist = max(abs(at_nut - grasp), abs(at_peg - grasp - carry))
             # Past pi the grasp turn would go the short way round, not the planned one.
@@ -127,12 +137,8 @@ class NutAssemblyExpert(ScriptedExpert):
             rot = _turn(obs.eef_quat, self.grasp_rot)
             if np.linalg.norm(target - eef) < 0.01 and np.linalg.norm(rot) < ROT_TOL:
                 m.go("descend")
-            # Pace the move to end with the turn: a hand that arrived first would wait, still,
-            # inside the approach, where a segmenter would see a stop but no phase change.
             turn = matrix_to_axis_angle(self.grasp_rot @ quat_to_matrix(obs.eef_quat).T)
-            steps = max(np.linalg.norm(turn) / TURN_SPEED, 1.0)
-            pace = np.clip(np.linalg.norm(target - eef) / HAND_SPEED / steps, 0.15, 1.0)
-            return servo(eef, target, max_step=pace), OPEN, rot
+            return _paced(eef, target, float(np.linalg.norm(turn))), OPEN, rot
         if m.phase == "descend":
             target = self._grasp_point(env)
             close = np.linalg.norm(target - eef) < 0.006
@@ -150,26 +156,29 @@ class NutAssemblyExpert(ScriptedExpert):
                 self.lift_target = eef + [0.0, 0.0, CARRY_Z - env.object_pos(self.nut)[2]]
             return np.zeros(3), CLOSE, _turn(obs.eef_quat, self.grasp_rot)
         nut = env.object_pos(self.nut)
-        # Servo the nut, not the hand: the grasp offset and any slip in the fingers cancel out.
-        error = np.array([self.peg[0] - nut[0], self.peg[1] - nut[1], 0.0])
-        if m.phase in ("carry", "insert") and np.linalg.norm(error) < 0.02:
-            self.bias = np.clip(self.bias + ALIGN_GAIN * error, -0.02, 0.02)
-        over_peg = eef + error + self.bias
         if m.phase == "lift":
             if abs(self.lift_target[2] - eef[2]) < 0.015:
                 m.go("carry")
             return servo(eef, self.lift_target), CLOSE, _turn(obs.eef_quat, self.hold_rot)
+        rot = self._carry_rot(env, obs)
+        # Head for where the hand will hold the nut over the peg once it is turned, not for
+        # where it holds it now: keeping the nut over the peg while it turns would swing the
+        # hand round the peg, through the far side that it cannot reach.
+        remaining = self.nut_target - self.nut_yaw
+        grip = rotate_z(np.eye(3), remaining) @ (eef - nut)
+        error = np.array([self.peg[0] - nut[0], self.peg[1] - nut[1], 0.0])
+        turned = abs(remaining) < YAW_TOL
+        if turned and np.linalg.norm(error) < 0.02:
+            self.bias = np.clip(self.bias + ALIGN_GAIN * error, -0.02, 0.02)
+        over_peg = np.array([*(self.peg[:2] + grip[:2]), eef[2]]) + self.bias
         if m.phase == "carry":
-            target = over_peg + [0.0, 0.0, CARRY_Z - nut[2]]
-            rot = self._carry_rot(env, obs)
-            if np.linalg.norm(target[:2] - eef[:2]) < ALIGN_TOL and np.linalg.norm(rot) < ROT_TOL:
+            if np.linalg.norm(error) < ALIGN_TOL and turned:
                 m.go("insert")
-            return servo(eef, target), CLOSE, rot
+            return _paced(eef, over_peg + [0.0, 0.0, CARRY_Z - nut[2]], remaining), CLOSE, rot
         if m.phase == "insert":
-            target = over_peg + [0.0, 0.0, RELEASE_Z - nut[2] - 0.01]
             if nut[2] < RELEASE_Z:
                 m.go("release")
-            return servo(eef, target), CLOSE, self._carry_rot(env, obs)
+            return servo(eef, over_peg + [0.0, 0.0, RELEASE_Z - nut[2] - 0.01]), CLOSE, rot
         # A zero rotation command holds the current orientation: the nut's turn is kept.
         if m.phase == "release":
             if m.steps >= RELEASE_STEPS:

@@ -39,8 +39,9 @@ FLOOR = 0.02  # m, bin floor above the bin origin
 WALL = 0.10  # m, bin wall top above the bin origin
 BIN_INNER_HALF = np.array([0.19, 0.24])  # m, half size of a bin inside its walls
 CLEARANCE = 0.03  # m, object bottom above the walls while carried
-# The palm's underside (3 cm above the grip site) spans this much either side along the finger
-# axis: over a low object near a wall it would land on the wall top.
+# The palm's underside spans this much either side along the finger axis: over a low object near
+# a wall it would land on the wall top.
+PALM_HEIGHT = 0.03  # m, palm underside above the grip site
 PALM_HALF_SPAN = 0.10  # m
 PALM_MARGIN = 0.01  # m
 REACH = 0.80  # m, farthest the hand gets from the robot base (horizontally) pointing down
@@ -51,7 +52,12 @@ GRASP_STEPS = 8  # control steps to close the fingers
 RELEASE_STEPS = 6  # control steps to open them
 REACHED = 0.012  # m, a waypoint counts as reached within this distance
 SETTLED = 0.008  # m, tighter for the grasp pose, where a miss costs the grip
-ALIGNED = 0.1  # rotation command (action units, x 0.5 rad) under which the yaw counts as done
+# In a corner of bin 1 no yaw keeps the palm off the walls: after this many control steps of
+# descent it rests on one, with the finger pads low enough to grip the bread's top anyway.
+DESCEND_STEPS = 25
+# Twice base's default, so that the yaw is done by the time the hand is over the object.
+ORIENT_GAIN = 2.0
+ALIGNED = 0.1  # rotation command (action units) under which the yaw counts as done: 0.025 rad
 
 
 def _wrap(angle: float, period: float) -> float:
@@ -84,6 +90,9 @@ class PickPlaceExpert(ScriptedExpert):
 
     def _palm_clearance(self, env: SimEnv, heading: float) -> float:
         """Gap (m, less the margin) between the palm's ends over the object and bin 1's walls."""
+        top = env.object_pos(self.name)[2] + self.grasp.z_offset + PALM_HEIGHT
+        if top > env.raw.bin1_pos[2] + WALL + PALM_MARGIN:
+            return np.inf  # the palm passes over the walls
         axis = np.array([-np.sin(heading), np.cos(heading)])
         rel = env.object_pos(self.name)[:2] - env.raw.bin1_pos[:2]
         ends = np.abs([rel + PALM_HALF_SPAN * axis, rel - PALM_HALF_SPAN * axis])
@@ -92,7 +101,7 @@ class PickPlaceExpert(ScriptedExpert):
     def command(self, env: SimEnv, obs: Observation) -> tuple[np.ndarray, float, np.ndarray | None]:
         m = self.machine
         eef = obs.eef_pos
-        rot = orient(obs.eef_quat, self.rot, gain=2.0)
+        rot = orient(obs.eef_quat, self.rot, gain=ORIENT_GAIN)
         if m.phase not in ("approach", "descend", "grasp"):
             # Holding the grasp yaw while the arm swings to bin 2 can run the wrist joint into its
             # limit, which then stalls the carry: keep the hand pointing down, let the yaw go.
@@ -104,7 +113,7 @@ class PickPlaceExpert(ScriptedExpert):
                 m.go("descend")
             return servo(eef, target), OPEN, rot
         if m.phase == "descend":
-            if np.linalg.norm(grasp_point - eef) < SETTLED:
+            if np.linalg.norm(grasp_point - eef) < SETTLED or m.steps >= DESCEND_STEPS:
                 m.go("grasp")
             return servo(eef, grasp_point), OPEN, rot
         if m.phase == "grasp":

@@ -31,6 +31,12 @@ _LIBRARY_ERRORS: tuple[type[BaseException], ...] = (
     cv2.error,
 )
 
+# Uncompressed bytes per chunk. mcap's 1 MiB default makes a short demo one chunk (a 64 px Lift
+# demo is ~400 KiB of messages), so a truncated file (a crash, a full disk, a cut copy) salvages
+# nothing; at 128 KiB a cut loses only the chunk it falls in (a few camera steps), for files
+# ~10 % larger at 64 px (zstd restarts each chunk). A constant: files stay byte-reproducible.
+CHUNK_SIZE = 128 * 1024
+
 
 def _plain(value: Any) -> Any:
     """The values mcap_ros2's encoder accepts: bytes for uint8[], lists for other arrays."""
@@ -51,7 +57,7 @@ def write_mcap(episode: RecordedEpisode, path: str | Path, options: WriterOption
     typestore = get_typestore(Stores.ROS2_HUMBLE)
     types = topics.topic_types(tuple(episode.images), options.image_encoding)
     with atomic_output(Path(path), library_errors=_LIBRARY_ERRORS) as tmp, tmp.open("wb") as out:
-        writer = Writer(out)
+        writer = Writer(out, chunk_size=CHUNK_SIZE)
         schemas: dict[str, Schema] = {}
         for msgtype in types.values():
             if msgtype not in schemas:

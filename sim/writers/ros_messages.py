@@ -113,6 +113,7 @@ def episode_messages(episode: RecordedEpisode, options: WriterOptions) -> Iterat
     yield RosMessage(
         topics.INSTRUCTION_TOPIC, topics.STRING_TYPE, stamps[0], {"data": episode.instruction}
     )
+    yield RosMessage(topics.TASK_TOPIC, topics.STRING_TYPE, stamps[0], {"data": episode.task})
     for step, stamp in enumerate(stamps):
         yield RosMessage(
             topics.EEF_POSE_TOPIC,

@@ -16,6 +16,8 @@ EEF_POSE_TOPIC = "/robot/eef_pose"
 JOINT_STATES_TOPIC = "/robot/joint_states"
 ACTION_TOPIC = "/robot/action"
 INSTRUCTION_TOPIC = "/task/instruction"
+# The stable task id, so that readers name the task as the HDF5 files do.
+TASK_TOPIC = "/task/name"
 
 IMAGE_TYPE = "sensor_msgs/msg/Image"
 COMPRESSED_IMAGE_TYPE = "sensor_msgs/msg/CompressedImage"
@@ -47,6 +49,7 @@ def topic_types(cameras: tuple[str, ...], image_encoding: ImageEncoding) -> dict
     """Topic -> ROS 2 message type, in the order the writers register them."""
     return {
         INSTRUCTION_TOPIC: STRING_TYPE,
+        TASK_TOPIC: STRING_TYPE,
         EEF_POSE_TOPIC: POSE_TYPE,
         JOINT_STATES_TOPIC: JOINT_STATE_TYPE,
         ACTION_TOPIC: ACTION_TYPE,

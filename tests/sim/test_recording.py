@@ -24,6 +24,7 @@ TOPICS = {
     "/robot/joint_states",
     "/robot/action",
     "/task/instruction",
+    "/task/name",
 }
 FORMATS = ("hdf5", "mcap", "rosbag1", "rosbag2")
 runner = CliRunner()

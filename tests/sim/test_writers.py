@@ -271,7 +271,7 @@ def test_ros_recording_round_trip(
 
     expected_types = topics.topic_types(tuple(episode.images), encoding)
     assert set(recording) == set(expected_types)
-    assert len(expected_types) == 6
+    assert len(expected_types) == 7
     for topic, messages in recording.items():
         assert {msgtype for _, msgtype, _ in messages} == {expected_types[topic]}, topic
         log_times = [log_time for log_time, _, _ in messages]
@@ -279,6 +279,8 @@ def test_ros_recording_round_trip(
 
     ((log_time, _, instruction),) = recording[topics.INSTRUCTION_TOPIC]
     assert instruction.data == episode.instruction and log_time == stamps[0]
+    ((log_time, _, task),) = recording[topics.TASK_TOPIC]
+    assert task.data == episode.task == "lift" and log_time == stamps[0]
 
     for topic in (topics.EEF_POSE_TOPIC, topics.JOINT_STATES_TOPIC, topics.ACTION_TOPIC):
         assert [t for t, _, _ in recording[topic]] == stamps, topic

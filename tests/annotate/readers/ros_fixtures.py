@@ -30,7 +30,7 @@ from sim import make_env
 from sim.episode import RecordedEpisode
 from sim.record import record_episode
 from sim.writers import WriterOptions, output_name, topics, write_episode
-from sim.writers.mcap import _plain
+from sim.writers.mcap import CHUNK_SIZE, _plain
 from sim.writers.ros_messages import RosMessage, episode_messages
 from sim.writers.rosbag import to_rosbags
 
@@ -117,7 +117,7 @@ def with_pose(message: RosMessage, x: float) -> RosMessage:
     )
 
 
-def write_mcap(messages: Sequence[RosMessage], path: Path, chunk_size: int = 1 << 20) -> Path:
+def write_mcap(messages: Sequence[RosMessage], path: Path, chunk_size: int = CHUNK_SIZE) -> Path:
     """ROS 2 CDR MCAP through mcap_ros2, as the recorder writes it but with any chunk size."""
     typestore = get_typestore(Stores.ROS2_HUMBLE)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -240,6 +240,7 @@ def write_json_mcap(path: Path, generic_pose: bool = False) -> Path:
             "joints": channel("/robot/joint_states", "sensor_msgs/msg/JointState", ("name",)),
             "action": channel("/robot/action", "std_msgs/msg/Float64MultiArray", ("data",)),
             "text": channel("/task/instruction", "std_msgs/msg/String", ("data",)),
+            "task": channel("/task/name", "std_msgs/msg/String", ("data",)),
         }
 
         def put(key: str, stamp: int, body: dict[str, Any]) -> None:
@@ -247,6 +248,7 @@ def write_json_mcap(path: Path, generic_pose: bool = False) -> Path:
             writer.add_message(ids[key], log_time=stamp, data=data, publish_time=stamp)
 
         put("text", stamps[0], {"data": episode.instruction})
+        put("task", stamps[0], {"data": episode.task})
         for step, stamp in enumerate(stamps):
             sec, nsec = divmod(stamp, 1_000_000_000)
             when = {"sec": sec, "nsec": nsec}

@@ -12,13 +12,18 @@ from mcap.writer import Writer
 
 from annotate.demo import Demo
 from annotate.errors import BadInputError
+from annotate.readers import get_reader
 from annotate.readers.base import ReadOptions
 from annotate.readers.mcap import McapReader
+from sim import make_env
+from sim.record import record_episode
+from sim.writers import WriterOptions, write_episode
 from tests.annotate.readers import ros_fixtures as fx
 
 READER = McapReader()
 POSE = "/robot/eef_pose"
 ACTION = "/robot/action"
+TASK = "/task/name"
 
 
 def read(path: Path, options: ReadOptions | None = None) -> Demo:
@@ -53,11 +58,21 @@ def demo(recorded: Path) -> Demo:
 def test_recorded_mcap_holds_the_episode_at_the_camera_frames(demo: Demo, recorded: Path) -> None:
     fx.assert_matches_episode(demo)
     assert demo.instruction == fx.recorded_episode().instruction
-    assert demo.task == "pick-up-the-red-cube"  # slug of the instruction
+    assert demo.task == "lift"  # from the /task/name topic
     assert demo.source.format == "mcap" and demo.source.key == "lift_000.mcap"
     assert demo.sync.reference == fx.AGENTVIEW and demo.sync.kept == demo.length
     assert demo.sync.dropped == {} and demo.sync.warnings == ()
     assert read(recorded).episode_id == demo.episode_id  # stable across runs
+
+
+def test_without_the_task_topic_the_task_is_the_instruction_slug(folder: Path, demo: Demo) -> None:
+    # As recordings made before the recorder wrote /task/name, and other tools' bags.
+    path = fx.write_mcap(fx.drop(fx.stream(), TASK), folder / "notask" / "lift_000.mcap")
+    old = read(path)
+    assert old.task == "pick-up-the-red-cube" and old.instruction == demo.instruction
+    fx.assert_same_demo(dataclasses.replace(old, task=demo.task), demo)
+    roles = {s.topic: s.role for s in READER.inspect(path, ReadOptions()).streams}
+    assert TASK not in roles and roles["/task/instruction"] == "instruction"
 
 
 def test_png_is_lossless_and_jpeg_close(folder: Path, demo: Demo) -> None:
@@ -83,6 +98,7 @@ def test_inspect_lists_streams_counts_rates_and_roles(recorded: Path) -> None:
     assert streams[POSE].count == steps and streams[POSE].rate_hz == pytest.approx(20)
     assert streams[POSE].end - streams[POSE].start == pytest.approx((steps - 1) / 20)
     assert streams["/task/instruction"].role == "instruction"
+    assert streams[TASK].role == "task" and streams[TASK].count == 1
     assert streams[ACTION].type == "std_msgs/msg/Float64MultiArray"
 
 
@@ -94,6 +110,7 @@ def test_json_foxglove_channels_read_like_cdr(folder: Path, demo: Demo, generic:
     roles = {s.topic: s.role for s in READER.inspect(path, ReadOptions()).streams}
     assert roles[POSE] == "eef_pose"
     assert roles["/camera/eye_in_hand/image/compressed"] == "camera:eye_in_hand"
+    assert roles[TASK] == "task" and roles["/task/instruction"] == "instruction"
 
 
 def test_truncated_mcap_fails_with_a_salvage_hint(recorded: Path, tmp_path: Path) -> None:
@@ -134,6 +151,36 @@ def test_salvage_keeps_the_complete_chunks_of_a_truncated_mcap(
     assert lengths and max(lengths) >= demo.length - 1 and min(lengths) < demo.length // 2
 
 
+def test_recorded_64px_mcap_cut_at_60_percent_salvages_a_prefix(tmp_path: Path) -> None:
+    """The recorder's chunks are small enough that a short demo's cut file keeps some."""
+    env = make_env("lift", image_size=64)
+    try:
+        episode = record_episode(env, fx.SEED)
+    finally:
+        env.close()
+    assert episode is not None, "the Lift expert failed on the test seed"
+    (tmp_path / "whole").mkdir()
+    whole = write_episode(episode, tmp_path / "whole" / "lift_000.mcap", "mcap", WriterOptions())
+    reader = get_reader("mcap")
+    (full,) = reader.episodes(whole, ReadOptions())
+    data = whole.read_bytes()
+    cut = tmp_path / "cut" / "lift_000.mcap"
+    cut.parent.mkdir()
+    cut.write_bytes(data[: len(data) * 60 // 100])
+    with pytest.raises(BadInputError, match="--salvage"):
+        list(reader.episodes(cut, ReadOptions()))
+    (salvaged,) = reader.episodes(cut, ReadOptions(salvage=True))
+    assert any("salvaged" in w for w in salvaged.sync.warnings)
+    assert 0 < salvaged.length < full.length
+    assert (full.task, full.instruction) == ("lift", episode.instruction)
+    assert (salvaged.task, salvaged.instruction) == (full.task, full.instruction)
+    prefix = _prefix(full, salvaged.length)
+    fx.assert_same_demo(salvaged, prefix, images=False)
+    assert set(salvaged.images) <= set(full.images)
+    for camera, frames in salvaged.images.items():
+        np.testing.assert_array_equal(frames[:-1], prefix.images[camera][:-1])
+
+
 def _prefix(demo: Demo, length: int) -> Demo:
     return dataclasses.replace(
         demo,
@@ -172,13 +219,14 @@ def test_missing_required_topic_names_the_role(folder: Path) -> None:
     error = bad(path)
     assert "missing required roles: action" in error.reason
     report = READER.inspect(path, ReadOptions())
-    assert report.missing == ("action",) and len(report.streams) == 5
+    assert report.missing == ("action",) and len(report.streams) == 6
 
 
 def test_zero_messages_is_a_zero_length_demo(folder: Path) -> None:
     messages = fx.stream()
-    # Every topic registered but nothing published on the state topics after the cut.
-    path = fx.write_mcap([m for m in messages if m.topic == "/task/instruction"], folder / "z.mcap")
+    # The text topics published, nothing on the state topics after them.
+    texts = [m for m in messages if m.topic in ("/task/instruction", TASK)]
+    path = fx.write_mcap(texts, folder / "z.mcap")
     assert "missing required roles" in bad(path).reason
     empty = fx.write_mcap([], folder / "nothing.mcap")
     assert "zero-length demo" in bad(empty).reason

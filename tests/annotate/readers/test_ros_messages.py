@@ -168,6 +168,36 @@ def test_autodetection_prefers_meaningful_names_and_skips_ambiguity() -> None:
     )
 
 
+def test_a_task_named_string_topic_is_the_task_not_the_instruction() -> None:
+    base = [
+        TopicInfo("/robot/eef_pose", "geometry_msgs/msg/PoseStamped", 5),
+        TopicInfo("/robot/joint_states", "sensor_msgs/msg/JointState", 5),
+        TopicInfo("/robot/action", "std_msgs/msg/Float64MultiArray", 5),
+    ]
+    string = "std_msgs/msg/String"
+    recorder = [
+        *base,
+        TopicInfo("/task/instruction", string, 1),
+        TopicInfo("/task/name", string, 1),
+    ]
+    roles = assign_roles(recorder, TopicMap())
+    assert (roles.task, roles.instruction) == ("/task/name", "/task/instruction")
+    assert roles.topic_roles()["/task/name"] == "task" and roles.missing() == ()
+    assert "/task/name" not in roles.stream_topics()
+    # Alone, the task topic is still no instruction.
+    alone = assign_roles([*base, TopicInfo("/task/name", string, 1)], TopicMap())
+    assert (alone.task, alone.instruction) == ("/task/name", None)
+    # A task-named topic is never an instruction candidate, even with the task mapped
+    # (/meta/task_id would sort first among the instruction-named topics).
+    other = [*base, TopicInfo("/meta/task_id", string, 1), TopicInfo("/robot/prompt", string, 1)]
+    for topic_map in (TopicMap(), parse_topic_map({"task": {"text": "lift"}})):
+        assert assign_roles(other, topic_map).instruction == "/robot/prompt"
+    mapped = assign_roles(other, parse_topic_map({"task": {"text": "lift"}}))
+    assert mapped.task is None and mapped.task_text == "lift"
+    chosen = assign_roles(recorder, parse_topic_map({"task": "/task/instruction"}))
+    assert chosen.task == "/task/instruction" and chosen.instruction is None
+
+
 def messages(topic: str, msgtype: str, stamps: list[int], values: list[Any]) -> TopicMessages:
     return TopicMessages(topic, msgtype, np.array(stamps, dtype=np.int64), values)
 
@@ -176,6 +206,7 @@ def assemble(
     joint_names: tuple[str, ...],
     fingers: list[list[float]],
     topic_map: TopicMap | None = None,
+    extra: dict[str, list[Any]] | None = None,
     **options: Any,
 ):
     count = len(fingers)
@@ -191,6 +222,8 @@ def assemble(
         ),
         "/action": messages("/action", "std_msgs/msg/Float32", stamps, [{"data": 1.0}] * count),
     }
+    for topic, values in (extra or {}).items():  # String topics, published at the first stamp
+        topics[topic] = messages(topic, "std_msgs/msg/String", stamps[:1] * len(values), values)
     listing = [TopicInfo(t.topic, t.type, count) for t in topics.values()]
     roles = assign_roles(listing, topic_map or TopicMap(), {"/js": joint_names})
     source = Source("/data/robot_007.bag", "rosbag1", "0" * 64, "robot_007.bag")
@@ -207,6 +240,24 @@ def test_panda_fingers_use_the_known_gap_others_the_observed_range() -> None:
     assert other.joints is not None and other.joints.shape == (3, 1)
     assert any("no language instruction" in w for w in other.sync.warnings)
     assert task_from_stem("lift_012") == "lift" and task_from_stem("017") == "017"
+
+
+def test_task_comes_from_the_task_topic_then_the_instruction_then_the_file() -> None:
+    def texts(task: str | None, instruction: str | None = "Pick up the red cube"):
+        extra = {}
+        if instruction is not None:
+            extra["/task/instruction"] = [{"data": instruction}]
+        if task is not None:
+            extra["/task/name"] = [{"data": task}]
+        demo = assemble(("panda_joint1", "panda_finger_joint1"), [[0.01]] * 3, extra=extra)
+        return demo.task, demo.instruction
+
+    assert texts("Nut Assembly Round") == ("nut-assembly-round", "Pick up the red cube")
+    assert texts("lift") == ("lift", "Pick up the red cube")
+    assert texts("  ") == ("pick-up-the-red-cube", "Pick up the red cube")  # blank: the slug
+    assert texts(None) == ("pick-up-the-red-cube", "Pick up the red cube")
+    assert texts("lift", None) == ("lift", "")
+    assert texts(None, None) == ("robot", "")  # robot_007.bag
 
 
 def test_assembly_errors_name_the_file_and_topic() -> None:

@@ -65,7 +65,8 @@ def test_every_ros_format_gives_the_same_demo(bags: dict[str, Path]) -> None:
         fx.assert_same_demo(demo, reference)
         assert demo.sync.dropped == {} and demo.source.format == name.split("-")[0]
     assert demos["rosbag2-sqlite3"].source.key == "lift_000"
-    assert demos["rosbag1"].task == reference.task == "pick-up-the-red-cube"
+    # The task is the recorder's task id from /task/name, as the HDF5 reader gives it.
+    assert demos["rosbag1"].task == reference.task == fx.recorded_episode().task == "lift"
 
 
 @pytest.mark.parametrize("fmt", ["rosbag1", "rosbag2"])
@@ -81,7 +82,7 @@ def test_inspect_recorded_bags(bags: dict[str, Path], name: str) -> None:
     reader = ROSBAG1 if name == "rosbag1" else ROSBAG2
     report = reader.inspect(bags[name], ReadOptions())
     streams = {s.topic: s for s in report.streams}
-    assert report.missing == () and len(streams) == 6
+    assert report.missing == () and len(streams) == 7
     frames = len(fx.camera_steps(fx.recorded_episode()))
     assert streams[fx.AGENTVIEW].count == frames
     assert streams[fx.AGENTVIEW].rate_hz == pytest.approx(10)
@@ -89,6 +90,8 @@ def test_inspect_recorded_bags(bags: dict[str, Path], name: str) -> None:
     assert streams["/robot/eef_pose"].role == "eef_pose"
     assert streams["/robot/joint_states"].role == "joints+gripper"
     assert streams["/robot/action"].rate_hz == pytest.approx(20)
+    assert streams["/task/instruction"].role == "instruction"
+    assert streams["/task/name"].role == "task" and streams["/task/name"].count == 1
 
 
 @pytest.mark.parametrize(
@@ -137,7 +140,8 @@ def test_bag_without_definitions_needs_a_typestore(folder: Path, bags: dict[str,
     assert "--typestore" in error.reason
     fx.assert_same_demo(read(ROSBAG2, bare, HUMBLE), read_any("mcap", bags["mcap"]))
     report = ROSBAG2.inspect(bare, ReadOptions())  # lists without decoding, says why
-    assert len(report.streams) == 6 and any("--typestore" in n for n in report.notes)
+    assert len(report.streams) == 7 and any("--typestore" in n for n in report.notes)
+    assert {s.topic: s.role for s in report.streams}["/task/name"] == "task"
     assert "unknown typestore" in bad(ROSBAG2, bare, ReadOptions(typestore="ros9")).reason
 
 
@@ -177,9 +181,9 @@ def test_missing_topic_and_zero_messages(folder: Path) -> None:
     assert "missing required roles: action" in bad(ROSBAG2, no_action).reason
     assert ROSBAG2.inspect(no_action, ReadOptions()).missing == ("action",)
     nothing = fx.write_rosbag2([], folder / "nothing", types=types)
-    assert "zero-length demo: no messages (6 topics)" in bad(ROSBAG2, nothing).reason
+    assert "zero-length demo: no messages (7 topics)" in bad(ROSBAG2, nothing).reason
     report = ROSBAG2.inspect(nothing, ReadOptions())
-    assert len(report.streams) == 6 and all(s.count == 0 for s in report.streams)
+    assert len(report.streams) == 7 and all(s.count == 0 for s in report.streams)
 
 
 def test_nan_and_stale_bags(folder: Path) -> None:
