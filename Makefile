@@ -15,8 +15,9 @@ test: setup
 test-slow: setup
 	.venv/bin/python -m pytest -m slow
 
+# Every benchmark under bench/; each merges its measured ratios into bench/results.json.
 bench: setup
-	.venv/bin/python bench/bench_render.py
+	@for script in bench/bench_*.py; do echo "== $$script"; .venv/bin/python $$script || exit 1; done
 
 lint: setup
 	.venv/bin/ruff check .

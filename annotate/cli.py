@@ -1,4 +1,8 @@
-"""`sce-annotate`: read recordings into canonical demos (`inspect`, `check`)."""
+"""`sce-annotate`: recorded demos -> skill-annotated Parquet shards and a versioned skill base.
+
+`sce-annotate DEMOS --out SHARDS` runs the annotation (the `run` subcommand); `inspect`, `check`
+and `skills` look at recordings and skill bases.
+"""
 
 from __future__ import annotations
 
@@ -10,17 +14,34 @@ from typing import Annotated
 
 import typer
 from tqdm import tqdm
+from typer.core import TyperGroup
 
 from annotate.errors import AnnotateError
 from annotate.inputs import Skipped, iter_demos
+from annotate.pipeline import RunSummary
 from annotate.readers import get_reader
 from annotate.readers.base import Inspection, ReadOptions
 from annotate.readers.detect import FORMATS, detect, iter_inputs
 from annotate.topic_map import load_topic_map
+from skillbase import SkillBaseError
+
+
+class _DefaultToRun(TyperGroup):
+    """`sce-annotate DEMOS --out SHARDS` means `sce-annotate run DEMOS --out SHARDS`."""
+
+    def parse_args(self, ctx, args):  # type: ignore[no-untyped-def]
+        if args and args[0] not in self.commands and args[0] not in ("--help", "-h"):
+            args = ["run", *args]
+        return super().parse_args(ctx, args)
+
 
 app = typer.Typer(
+    cls=_DefaultToRun,
     help="Turn recorded manipulation demos (HDF5, MCAP, ROS 1/2 bags, LeRobot) into "
-    "canonical demos; `inspect` shows what a recording holds, `check` reads every episode.",
+    "skill-annotated Parquet shards with a versioned JSON skill base. "
+    "`sce-annotate DEMOS --out SHARDS [OPTIONS]` runs the annotation (see `run --help`); "
+    "`inspect` shows what a recording holds, `check` reads every episode, `skills` lists or "
+    "diffs a skill base.",
     no_args_is_help=True,
     add_completion=False,
 )
@@ -173,3 +194,164 @@ def check_command(
 
 if __name__ == "__main__":
     app()
+
+
+def format_summary(summary: RunSummary) -> str:
+    """The closing table of a run."""
+    rows = [
+        ("run", summary.run),
+        ("episodes", str(summary.episodes)),
+        ("frames", str(summary.frames)),
+        ("segments", str(summary.segments)),
+        ("skills added", str(summary.skills_added)),
+        ("skills reused", str(summary.skills_reused)),
+        ("episodes already in the shards", str(summary.duplicates)),
+        ("inputs skipped", str(len(summary.skipped))),
+        ("time", f"{summary.seconds:.1f} s"),
+    ]
+    lines = [f"{key:32s} {value}" for key, value in rows]
+    if summary.sequences:
+        lines.append("skill sequence per task (first episode):")
+        for task, names in summary.sequences.items():
+            lines.append(f"  {task}: " + " -> ".join(names))
+    return "\n".join(lines)
+
+
+@app.command("run")
+def run_command(
+    demos: Annotated[Path, typer.Argument(help="A recording or a folder of recordings.")],
+    out: Annotated[Path, typer.Option(help="Shards folder to create or append to.")],
+    config: Annotated[
+        Path | None,
+        typer.Option(help="YAML config with sections read/segment/grounding/pipeline; "
+                     "flags below override it."),
+    ] = None,
+    skill_base: Annotated[
+        Path | None,
+        typer.Option(help="Versioned JSON skill base to grow (shared between runs and "
+                     "annotators; default: OUT/skillbase.json). OUT/skillbase.json is always "
+                     "a copy of the version the shards use."),
+    ] = None,
+    grounder: Annotated[
+        str | None, typer.Option(help="Phase 2 grounder: stub (default, offline), openai "
+                                 "(any OpenAI-compatible server), transformers (local VLM).")
+    ] = None,
+    base_url: Annotated[
+        str | None, typer.Option(help="openai: the server's API root, e.g. "
+                                 "http://127.0.0.1:8000/v1.")
+    ] = None,
+    model: Annotated[str | None, typer.Option(help="openai: the model name to ask.")] = None,
+    model_path: Annotated[
+        Path | None, typer.Option(help="transformers: local Qwen2-VL/Qwen2.5-VL model folder.")
+    ] = None,
+    cache_dir: Annotated[
+        Path | None, typer.Option(help="On-disk cache of grounder answers (openai, "
+                                  "transformers): an identical rerun asks nothing.")
+    ] = None,
+    fallback: Annotated[
+        str | None, typer.Option(help="When the model gives no valid answer after retries: "
+                                 "fail (stop) or stub (name the segment with the stub).")
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option(help="Processes for reading, segmentation and encoding; the "
+                                 "result does not depend on it.")
+    ] = None,
+    executor: Annotated[
+        str | None, typer.Option(help="local (process pool) or ray (the same steps on a Ray "
+                                 "cluster).")
+    ] = None,
+    ray_address: Annotated[
+        str | None, typer.Option(help="ray: cluster address (default: start a local Ray).")
+    ] = None,
+    flush_every: Annotated[
+        int | None, typer.Option(help="Episodes per commit (parts, skill base, manifest); a "
+                                 "kill loses at most this much work.")
+    ] = None,
+    resume: Annotated[
+        bool, typer.Option(help="Finish the interrupted last run in OUT (safe after kill -9).")
+    ] = False,
+    preview: Annotated[
+        Path | None, typer.Option(help="Write one PNG per episode here: key frames, segments "
+                                  "coloured by skill, gripper and speed, boundaries.")
+    ] = None,
+    skip_bad: Annotated[
+        bool, typer.Option(help="Record unreadable inputs with their reason and go on.")
+    ] = False,
+    cameras: Annotated[
+        str | None, typer.Option(help="Comma-separated cameras to store (default: all).")
+    ] = None,
+    jpeg_quality: Annotated[int | None, typer.Option(help="JPEG quality of stored frames.")] = None,
+    fmt: FormatOption = None,
+    topic_map: TopicMapOption = None,
+    typestore: TypestoreOption = None,
+    sync_rate: SyncRateOption = None,
+    staleness: Annotated[
+        float | None, typer.Option(help="As-of window (s): a frame whose stream is older is "
+                                   "dropped (default 0.15).")
+    ] = None,
+    salvage: Annotated[
+        bool | None, typer.Option(help="Read the complete chunks of truncated MCAP files.")
+    ] = None,
+    filter_key: FilterKeyOption = None,
+    quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
+) -> None:
+    """Annotate DEMOS into skill-annotated Parquet shards in OUT (appending when OUT exists)."""
+    from annotate.config import resolve_config
+    from annotate.pipeline import annotate
+
+    try:
+        if topic_map is not None:
+            load_topic_map(topic_map)
+        resolved = resolve_config(
+            config,
+            {
+                "read": {
+                    "topic_map": topic_map, "typestore": typestore, "sync_rate": sync_rate,
+                    "staleness": staleness, "salvage": salvage, "filter_key": filter_key,
+                },
+                "grounding": {
+                    "grounder": grounder, "base_url": base_url, "model": model,
+                    "model_path": model_path, "cache_dir": cache_dir, "fallback": fallback,
+                },
+                "pipeline": {
+                    "workers": workers, "executor": executor, "ray_address": ray_address,
+                    "flush_every": flush_every, "jpeg_quality": jpeg_quality, "format": fmt,
+                    "skip_bad": skip_bad or None,
+                    "cameras": tuple(c for c in cameras.split(",") if c) if cameras else None,
+                },
+            },
+        )
+        summary = annotate(
+            demos, out, resolved, skill_base=skill_base, resume=resume, preview=preview,
+            progress=not quiet,
+            on_skip=lambda reason: typer.echo(f"skipped: {reason}", err=True),
+        )
+    except (AnnotateError, SkillBaseError) as error:
+        _fail(error)
+    typer.echo(format_summary(summary))
+    typer.echo(f"shards: {out}")
+
+
+@app.command("skills")
+def skills_command(
+    base: Annotated[
+        Path, typer.Argument(help="A skill base JSON file (e.g. SHARDS/skillbase.json).")
+    ],
+    diff_versions: Annotated[
+        tuple[int, int] | None,
+        typer.Option("--diff", help="Diff two versions of the base, e.g. --diff 1 2."),
+    ] = None,
+) -> None:
+    """List the skills of a base (id, name, count, first seen, aliases), or diff two versions."""
+    from skillbase import diff, format_diff, format_table, history_version, load
+
+    try:
+        current = load(base)
+        if diff_versions is None:
+            typer.echo(f"{base}: version {current.version}, {len(current.skills)} skills")
+            typer.echo(format_table(current))
+        else:
+            old, new = (history_version(current, v) for v in diff_versions)
+            typer.echo(format_diff(diff(old, new)))
+    except SkillBaseError as error:
+        _fail(error)

@@ -7,7 +7,7 @@ library (h5py, mcap + mcap_ros2, rosbags AnyReader). Target ratio >= 0.8.
 Memory: peak RSS of reading a folder of N demos against 10 N demos, each in a fresh process
 (target <= 1.2x: memory is bounded by one episode, not by the folder).
 
-    .venv/bin/python bench/bench_readers.py [--demos 3] [--image-size 84]
+    .venv/bin/python bench/bench_readers.py [--demos 3] [--image-size 84] [--formats mcap,rosbag2]
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import h5py
@@ -77,22 +77,22 @@ def best_of(runs: int, work: Callable[[], int]) -> tuple[float, int]:
     return best, count
 
 
-def record_set(root: Path, demos: int, image_size: int) -> None:
+def record_set(root: Path, demos: int, image_size: int, formats: Sequence[str]) -> None:
     env = make_env("lift", image_size=image_size)
     try:
         episodes = [e for e in (record_episode(env, seed) for seed in range(demos + 3)) if e]
     finally:
         env.close()
-    for fmt in FORMATS:
+    for fmt in formats:
         for i, episode in enumerate(episodes[:demos]):
             path = root / fmt / output_name(f"lift_{i:03d}", fmt)
             path.parent.mkdir(parents=True, exist_ok=True)
             write_episode(episode, path, fmt, WriterOptions())
 
 
-def throughput(root: Path, runs: int) -> dict[str, dict[str, float]]:
+def throughput(root: Path, runs: int, formats: Sequence[str]) -> dict[str, dict[str, float]]:
     out: dict[str, dict[str, float]] = {}
-    for fmt in FORMATS:
+    for fmt in formats:
         files = list(iter_inputs(root / fmt))
         reader = get_reader(fmt)
 
@@ -165,18 +165,33 @@ def main() -> None:
     parser.add_argument("--demos", type=int, default=3)
     parser.add_argument("--image-size", type=int, default=84)
     parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument(
+        "--formats",
+        type=lambda text: [f for f in text.split(",") if f],
+        default=list(FORMATS),
+        help=f"comma-separated subset of {','.join(FORMATS)} (default: all, and the memory "
+        "check); a subset updates only its formats' throughput in results.json",
+    )
     args = parser.parse_args()
+    unknown = sorted(set(args.formats) - set(FORMATS))
+    if unknown or not args.formats:
+        parser.error(f"--formats: unknown {unknown}, choose from {','.join(FORMATS)}")
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        record_set(root, args.demos, args.image_size)
-        result = {
-            "throughput": throughput(root, args.runs),
-            "memory": memory(root, args.demos),
+        record_set(root, args.demos, args.image_size, args.formats)
+        measured = throughput(root, args.runs, args.formats)
+        full = set(args.formats) == set(FORMATS)
+        memory_mb = memory(root, args.demos) if full else None
+    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+    if full:
+        results["readers"] = {
+            "throughput": measured,
+            "memory": memory_mb,
             "image_size": args.image_size,
             "peak_rss_mb_this_process": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         }
-    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
-    results["readers"] = result
+    else:  # a subset updates its formats' throughput only
+        results.setdefault("readers", {}).setdefault("throughput", {}).update(measured)
     RESULTS.write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
 
 

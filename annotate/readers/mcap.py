@@ -9,20 +9,24 @@ the first damaged one, and the report says how much was kept.
 
 from __future__ import annotations
 
+import functools
 import json
 import struct
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Container, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
 import zstandard
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
+from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, Message, MessageIndex, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.records import Channel, Chunk, ChunkIndex, Message, MessageIndex, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk, get_chunk_data_stream
+from mcap.summary import Summary
 from mcap_ros2.decoder import DecoderFactory
 
 from annotate.demo import Demo, Source, file_sha256
@@ -34,8 +38,11 @@ from annotate.readers.ros_roles import (
     Roles,
     TopicInfo,
     assign_roles,
+    candidate_topics,
     check_not_empty,
     missing_reason,
+    read_topics,
+    settle_roles,
     stream_info,
 )
 from annotate.topic_map import TopicMap, load_topic_map
@@ -58,6 +65,8 @@ LIBRARY_ERRORS: tuple[type[Exception], ...] = (
     MemoryError,
     ArithmeticError,  # OverflowError from absurd lengths in damaged records
 )
+_RECORD = struct.Struct("<BQ")  # every record: opcode, content length
+_MESSAGE = struct.Struct("<HIQQ")  # a message: channel id, sequence, log time, publish time
 _SALVAGE_HINT = "; the file may be truncated: pass --salvage to read its complete chunks"
 
 
@@ -76,13 +85,18 @@ def _boundary(path: Path, salvage: bool) -> Iterator[None]:
 
 @dataclass(frozen=True)
 class _Listing:
-    """What a file holds, per channel id; `messages` only after a salvaging scan."""
+    """What a file holds, per channel id.
+
+    `messages` only after a salvaging scan; `spans` from a linear scan (an indexed file's spans
+    come from its message indexes, read only by `inspect`); `summary` for an indexed file, whose
+    chunk indexes locate the messages.
+    """
 
     schemas: Mapping[int, Schema]
     channels: Mapping[int, Channel]
     counts: Mapping[int, int]
-    spans: Mapping[int, tuple[int, int]]
-    first: Mapping[int, Message] = field(default_factory=dict)
+    spans: Mapping[int, tuple[int, int]] | None = None
+    summary: Summary | None = None
     messages: Sequence[Message] | None = None
     warnings: tuple[str, ...] = ()
 
@@ -127,7 +141,6 @@ def _linear(handle: IO[bytes], path: Path, salvage: bool, keep: bool) -> _Listin
     channels: dict[int, Channel] = {}
     counts: dict[int, int] = {}
     spans: dict[int, tuple[int, int]] = {}
-    first: dict[int, Message] = {}
     kept: list[Message] = []
     chunks = 0
     handle.seek(0)
@@ -143,7 +156,6 @@ def _linear(handle: IO[bytes], path: Path, salvage: bool, keep: bool) -> _Listin
             counts[cid] = counts.get(cid, 0) + 1
             low, high = spans.get(cid, (time, time))
             spans[cid] = (min(low, time), max(high, time))
-            first.setdefault(cid, record)
             if keep:
                 kept.append(record)
 
@@ -166,12 +178,12 @@ def _linear(handle: IO[bytes], path: Path, salvage: bool, keep: bool) -> _Listin
             f"salvaged {sum(counts.values())} messages in {chunks} complete chunks "
             f"(the first {good} of {path.stat().st_size} bytes) of a damaged MCAP: {reason}"
         )
-        return _Listing(schemas, channels, counts, spans, first, kept, (warning,))
-    return _Listing(schemas, channels, counts, spans, first, kept if keep else None)
+        return _Listing(schemas, channels, counts, spans, None, kept, (warning,))
+    return _Listing(schemas, channels, counts, spans, None, kept if keep else None)
 
 
 def _indexed(handle: IO[bytes], path: Path) -> _Listing | None:
-    """Counts from the summary statistics, spans from the message indexes; None without."""
+    """Schemas, channels and counts from the summary section; None without an index."""
     try:
         summary = SeekingReader(handle, validate_crcs=True).get_summary()
     except LIBRARY_ERRORS as err:
@@ -180,6 +192,12 @@ def _indexed(handle: IO[bytes], path: Path) -> _Listing | None:
         ) from err
     if summary is None or summary.statistics is None or not summary.chunk_indexes:
         return None
+    counts = dict(summary.statistics.channel_message_counts)
+    return _Listing(summary.schemas, summary.channels, counts, summary=summary)
+
+
+def _index_spans(handle: IO[bytes], summary: Summary) -> dict[int, tuple[int, int]]:
+    """First and last log time per channel, from the message indexes (no chunk is read)."""
     spans: dict[int, tuple[int, int]] = {}
     for chunk_index in summary.chunk_indexes:
         for cid, offset in chunk_index.message_index_offsets.items():
@@ -190,8 +208,7 @@ def _indexed(handle: IO[bytes], path: Path) -> _Listing | None:
             times = [time for time, _ in record.records]
             low, high = spans.get(cid, (min(times), max(times)))
             spans[cid] = (min(low, *times), max(high, *times))
-    counts = dict(summary.statistics.channel_message_counts)
-    return _Listing(summary.schemas, summary.channels, counts, spans)
+    return spans
 
 
 def _listing(handle: IO[bytes], path: Path, salvage: bool, keep: bool) -> _Listing:
@@ -210,13 +227,26 @@ def _listing(handle: IO[bytes], path: Path, salvage: bool, keep: bool) -> _Listi
     return _linear(handle, path, salvage, keep)
 
 
+@functools.lru_cache(maxsize=256)
+def _schema_decoder(
+    message_encoding: str, name: str, encoding: str, data: bytes
+) -> Callable[[bytes], Any] | None:
+    """mcap_ros2's decoder for a schema, or None where it reads no such messages.
+
+    Building one parses the message definitions, which costs about as much as decoding a
+    short file's messages; a folder of recordings repeats the same few schemas, so each is
+    built once per process (keyed by its text, not by the file's schema id).
+    """
+    schema = Schema(id=0, data=data, encoding=encoding, name=name)
+    return DecoderFactory().decoder_for(message_encoding, schema)
+
+
 class _Decoders:
     """One decoder per channel: mcap_ros2 for `cdr`, `json.loads` for `json`."""
 
     def __init__(self, listing: _Listing) -> None:
         self.listing = listing
-        self.factory = DecoderFactory()
-        self.cache: dict[int, Any] = {}
+        self.cache: dict[int, Callable[[bytes], Any]] = {}
 
     def decode(self, message: Message) -> Any:
         channel = self.listing.channels[message.channel_id]
@@ -225,7 +255,10 @@ class _Decoders:
         decoder = self.cache.get(channel.id)
         if decoder is None:
             schema = self.listing.schema(channel)
-            decoder = self.factory.decoder_for(channel.message_encoding, schema)
+            if schema is not None:
+                decoder = _schema_decoder(
+                    channel.message_encoding, schema.name, schema.encoding, schema.data
+                )
             if decoder is None:
                 encoding = schema.encoding if schema else "none"
                 raise McapError(
@@ -236,47 +269,97 @@ class _Decoders:
         return decoder(message.data)
 
 
+def _chunk_messages(
+    handle: IO[bytes], index: ChunkIndex, channels: Container[int]
+) -> Iterator[Message]:
+    """The messages of `channels` in one chunk, in record order.
+
+    One struct pass over the decompressed records: mcap's SeekingReader parses each record
+    through a stream object (most of its time for small messages) and reads every chunk
+    before it yields the first message.
+    """
+    handle.seek(index.chunk_start_offset + _RECORD.size)
+    chunk = Chunk.read(ReadDataStream(handle))
+    stream, size = get_chunk_data_stream(chunk, validate_crc=True)
+    records = stream.read(size)
+    end = 0
+    while end < size:
+        opcode, length = _RECORD.unpack_from(records, end)
+        start, end = end + _RECORD.size, end + _RECORD.size + length
+        if end > size:
+            raise McapError(f"a record of {length} bytes runs past the end of its chunk")
+        if opcode != Opcode.MESSAGE:
+            continue  # schemas and channels come from the summary
+        if length < _MESSAGE.size:
+            raise McapError(f"a message record of {length} bytes is shorter than its header")
+        channel, sequence, log_time, publish_time = _MESSAGE.unpack_from(records, start)
+        if channel in channels:
+            data = records[start + _MESSAGE.size : end]
+            yield Message(channel, log_time, data, publish_time, sequence)
+
+
 def _messages(handle: IO[bytes], listing: _Listing, topics: set[str]) -> Iterator[Message]:
+    """The messages of `topics` in file order (chunk by chunk), undecoded."""
+    channels = {cid for cid, ch in listing.channels.items() if ch.topic in topics}
     if listing.messages is not None:
-        wanted = {cid for cid, ch in listing.channels.items() if ch.topic in topics}
-        yield from (m for m in listing.messages if m.channel_id in wanted)
+        yield from (m for m in listing.messages if m.channel_id in channels)
         return
-    handle.seek(0)
-    reader = SeekingReader(handle, validate_crcs=True)
-    for _, _, message in reader.iter_messages(topics=sorted(topics), log_time_order=False):
-        yield message
+    if listing.summary is None:  # no chunk index: mcap reads the records in file order
+        handle.seek(0)
+        reader = SeekingReader(handle, validate_crcs=True)
+        for _, _, message in reader.iter_messages(topics=sorted(topics), log_time_order=False):
+            yield message
+        return
+    for index in listing.summary.chunk_indexes:
+        # A chunk without message indexes may hold anything; the others list their channels.
+        offsets = index.message_index_offsets
+        if not offsets or any(cid in offsets for cid in channels):
+            yield from _chunk_messages(handle, index, channels)
 
 
 def _joint_names(
-    handle: IO[bytes], listing: _Listing, infos: Sequence[TopicInfo]
+    decoders: _Decoders, infos: Sequence[TopicInfo], first: Mapping[str, Message]
 ) -> dict[str, tuple[str, ...]]:
     """Names of the first message of each JointState topic (skipped when undecodable)."""
-    decoders = _Decoders(listing)
     names: dict[str, tuple[str, ...]] = {}
     for info in infos:
-        if info.kind is not Kind.JOINT_STATE or info.count == 0:
+        message = first.get(info.topic)
+        if info.kind is not Kind.JOINT_STATE or message is None:
             continue
-        first = next(
-            (m for cid, m in listing.first.items() if listing.channels[cid].topic == info.topic),
-            None,
-        )
         try:
-            first = first or next(_messages(handle, listing, {info.topic}), None)
-            if first is not None:
-                names[info.topic] = joint_state(decoders.decode(first))[0]
+            names[info.topic] = joint_state(decoders.decode(message))[0]
         except (*LIBRARY_ERRORS, BadInputError):
             continue  # inspect reports the topic anyway; reading it names the error
     return names
 
 
+def _roles(handle: IO[bytes], listing: _Listing, decoders: _Decoders, topic_map: TopicMap) -> Roles:
+    """Roles from the listing and the first message of each JointState topic, read alone."""
+    infos = listing.topic_infos()
+    first: dict[str, Message] = {}
+    for info in infos:
+        if info.kind is not Kind.JOINT_STATE or info.count == 0:
+            continue
+        try:
+            message = next(_messages(handle, listing, {info.topic}), None)
+        except LIBRARY_ERRORS:
+            continue  # a damaged chunk: the names stay unknown, reading the topic names it
+        if message is not None:
+            first[info.topic] = message
+    return assign_roles(infos, topic_map, _joint_names(decoders, infos, first))
+
+
 def _decode_topics(
-    handle: IO[bytes], path: Path, listing: _Listing, topics: set[str]
+    path: Path,
+    listing: _Listing,
+    decoders: _Decoders,
+    messages: Iterable[tuple[str, Message]],
+    topics: set[str],
 ) -> dict[str, TopicMessages]:
-    decoders = _Decoders(listing)
+    """Decode the (topic, message) pairs of `topics` in file order, stamps with them."""
     stamps: dict[str, list[int]] = {t: [] for t in topics}
     decoded: dict[str, list[Any]] = {t: [] for t in topics}
-    for message in _messages(handle, listing, topics):
-        topic = listing.channels[message.channel_id].topic
+    for topic, message in messages:
         try:
             value = decoders.decode(message)
             stamps[topic].append(stamp_ns(value, message.log_time))
@@ -289,13 +372,6 @@ def _decode_topics(
         t: TopicMessages(t, types.get(t, ""), np.array(stamps[t], dtype=np.int64), decoded[t])
         for t in topics
     }
-
-
-def _roles(
-    handle: IO[bytes], listing: _Listing, topic_map: TopicMap
-) -> tuple[list[TopicInfo], Roles]:
-    infos = listing.topic_infos()
-    return infos, assign_roles(infos, topic_map, _joint_names(handle, listing, infos))
 
 
 class McapReader:
@@ -314,15 +390,28 @@ class McapReader:
         topic_map = load_topic_map(options.topic_map)
         with _boundary(path, options.salvage), open(path, "rb") as handle:
             listing = _listing(handle, path, options.salvage, keep=options.salvage)
-            check_not_empty(str(path), listing.topic_infos(), listing.warnings)
-            _, roles = _roles(handle, listing, topic_map)
+            infos = listing.topic_infos()
+            check_not_empty(str(path), infos, listing.warnings)
+            decoders = _Decoders(listing)
+            if assign_roles(infos, topic_map).missing():
+                # JointState names only take roles away: report what is missing with them.
+                roles = _roles(handle, listing, decoders, topic_map)
+                raise BadInputError(
+                    str(path), "; ".join([missing_reason(roles), *listing.warnings])
+                )
+            # One pass: the roles settle on the first JointState messages, then only the
+            # topics they read are decoded.
+            topic_of = {cid: ch.topic for cid, ch in listing.channels.items()}
+            candidates = candidate_topics(infos, topic_map)
+            stream = ((topic_of[m.channel_id], m) for m in _messages(handle, listing, candidates))
+            roles, messages = settle_roles(
+                infos, topic_map, stream, lambda first: _joint_names(decoders, infos, first)
+            )
             if roles.missing():
                 raise BadInputError(
                     str(path), "; ".join([missing_reason(roles), *listing.warnings])
                 )
-            texts = [t for t in (roles.instruction, roles.task) if t]
-            wanted = {*roles.stream_topics(), *texts}
-            topics = _decode_topics(handle, path, listing, wanted)
+            topics = _decode_topics(path, listing, decoders, messages, read_topics(roles))
             source = Source(str(path), self.name, file_sha256(path), path.name)
             demo = build_demo(source, roles, topics, topic_map, options, listing.warnings)
         yield demo
@@ -331,9 +420,14 @@ class McapReader:
         topic_map = load_topic_map(options.topic_map)
         with _boundary(path, options.salvage), open(path, "rb") as handle:
             listing = _listing(handle, path, options.salvage, keep=False)
-            infos, roles = _roles(handle, listing, topic_map)
+            infos = listing.topic_infos()
+            roles = _roles(handle, listing, _Decoders(listing), topic_map)
+            spans = listing.spans
+            if spans is None:
+                assert listing.summary is not None  # an indexed listing
+                spans = _index_spans(handle, listing.summary)
         by_topic: dict[str, tuple[int, int]] = {}
-        for cid, (low, high) in listing.spans.items():
+        for cid, (low, high) in spans.items():
             if cid not in listing.channels:
                 continue  # an index naming no channel: a damaged summary
             topic = listing.channels[cid].topic

@@ -66,6 +66,8 @@ class _Builder:
     def __init__(self, source: Source, topics: Mapping[str, TopicMessages]) -> None:
         self.source = source
         self.topics = topics
+        # JointState conversions per topic and message: joints and gripper often share one.
+        self._states: dict[str, list[tuple[tuple[str, ...], np.ndarray] | None]] = {}
 
     def fail(self, reason: str, topic: str | None = None) -> BadInputError:
         return BadInputError(self.source.path, reason, topic=topic)
@@ -96,6 +98,23 @@ class _Builder:
             raise self.fail(f"messages change shape ({sorted(shapes)[:2]})", topic)
         return np.stack(rows)
 
+    def joint_states(
+        self, topic: str, indices: np.ndarray
+    ) -> list[tuple[tuple[str, ...], np.ndarray]]:
+        """`joint_state` of messages `indices`, each converted once per topic."""
+        messages = self.topics[topic].messages
+        cache = self._states.setdefault(topic, [None] * len(messages))
+        states = []
+        for index in indices.tolist():
+            state = cache[index]
+            if state is None:
+                try:
+                    state = cache[index] = joint_state(messages[index])
+                except CONVERSION_ERRORS as err:
+                    raise self.fail(f"message {index}: {err}", topic) from err
+            states.append(state)
+        return states
+
     def joint_values(
         self, topic: str, indices: np.ndarray, names: Sequence[str] | None, fingers: bool
     ) -> tuple[np.ndarray, tuple[str, ...]]:
@@ -104,13 +123,19 @@ class _Builder:
         if message_kind(info.type) is not Kind.JOINT_STATE:
             rows = self.convert(topic, indices, lambda m: to_vector(m, info.type))
             return self.stack(topic, rows), ()
-        states = self.convert(topic, indices, joint_state)
+        states = self.joint_states(topic, indices)
         if names is None:
             first = states[0][0] if states else ()
             names = tuple(n for n in first if is_finger(n) == fingers)
         if not names:
             what = "finger/gripper" if fingers else "arm"
             raise self.fail(f"JointState has no {what} joints (name them in a topic map)", topic)
+        layout = states[0][0] if states else ()
+        same = all(have == layout for have, _ in states) and len(set(layout)) == len(layout)
+        if states and same and all(n in layout for n in names):
+            # The usual recording: every message names the same distinct joints in one order.
+            columns = [layout.index(n) for n in names]
+            return np.stack([positions for _, positions in states])[:, columns], tuple(names)
         rows = []
         for index, (have, positions) in enumerate(states):
             where = {name: position for name, position in zip(have, positions, strict=True)}

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import base64
 import binascii
+import functools
 from enum import StrEnum
 from typing import Any
 
@@ -64,6 +65,7 @@ def canonical_type(msgtype: str) -> str:
     return f"{parts[0]}/msg/{parts[1]}" if len(parts) == 2 else msgtype
 
 
+@functools.lru_cache(maxsize=1024)  # asked per message by the conversions; few distinct types
 def message_kind(msgtype: str, json_fields: frozenset[str] = frozenset()) -> Kind | None:
     """The kind of a message type; `json_fields` (top-level JSON schema properties) lets a
     generic JSON pose ({position, orientation} or {pose}) count as a pose."""
@@ -188,7 +190,7 @@ def _compressed_image(message: Any) -> np.ndarray:
 
 def to_image(message: Any, msgtype: str) -> np.ndarray:
     """uint8 (H, W, 3) RGB, top row first, from any supported image message."""
-    if has(message, "encoding") and has(message, "height"):
+    if get(message, "encoding", None) is not None and get(message, "height", None) is not None:
         return _raw_image(message)
     if has(message, "format") or canonical_type(msgtype).endswith("CompressedImage"):
         return _compressed_image(message)
@@ -207,15 +209,17 @@ def to_pose(message: Any, dotted: str | None = None) -> np.ndarray:
     """
     node = field_path(message, dotted)
     for _ in range(4):
-        if has(node, "position") and has(node, "orientation"):
-            position, orientation = get(node, "position"), get(node, "orientation")
+        # Each field is looked up once (`get(..., None)` is `has`): this runs per message.
+        position, orientation = get(node, "position", None), get(node, "orientation", None)
+        if position is not None and orientation is not None:
             break
-        if has(node, "translation") and has(node, "rotation"):
-            position, orientation = get(node, "translation"), get(node, "rotation")
+        position, orientation = get(node, "translation", None), get(node, "rotation", None)
+        if position is not None and orientation is not None:
             break
         for name in ("pose", "transform"):
-            if has(node, name):
-                node = get(node, name)
+            inner = get(node, name, None)
+            if inner is not None:
+                node = inner
                 break
         else:
             poses = get(node, "poses", None)

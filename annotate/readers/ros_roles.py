@@ -17,15 +17,19 @@ Autodetection (for what the topic map leaves out):
 
 from __future__ import annotations
 
+import itertools
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 from annotate.errors import BadInputError
 from annotate.gripper import KNOWN_GAPS, GripperSpec
 from annotate.readers.base import StreamInfo
 from annotate.readers.ros_messages import Kind, message_kind
 from annotate.topic_map import REQUIRED_ROLES, RoleMap, TopicMap
+
+T = TypeVar("T")  # a reader's undecoded message
 
 
 @dataclass(frozen=True)
@@ -266,6 +270,56 @@ def assign_roles(
         task_text=topic_map.task.text if topic_map.task else None,
         notes=tuple(notes),
     )
+
+
+def read_topics(roles: Roles) -> set[str]:
+    """The topics a demo is built from: the synchronised streams and the text topics."""
+    texts = (t for t in (roles.instruction, roles.task) if t is not None)
+    return {*roles.stream_topics(), *texts}
+
+
+def candidate_topics(listing: Sequence[TopicInfo], topic_map: TopicMap) -> set[str]:
+    """Every topic a role can take, before the JointState names are known.
+
+    The names only choose joints, gripper and action among the JointState and vector topics,
+    so the roles without names plus those topics cover every outcome: a reader can collect
+    them in one pass, take the names from each JointState topic's first message, and decode
+    only the topics the final roles read.
+    """
+    by_names = {
+        info.topic
+        for info in listing
+        if info.count > 0 and info.kind in (Kind.JOINT_STATE, Kind.VECTOR)
+    }
+    return read_topics(assign_roles(listing, topic_map)) | by_names
+
+
+def settle_roles(
+    listing: Sequence[TopicInfo],
+    topic_map: TopicMap,
+    messages: Iterator[tuple[str, T]],
+    names_of: Callable[[Mapping[str, T]], Mapping[str, Sequence[str]]],
+) -> tuple[Roles, Iterator[tuple[str, T]]]:
+    """Roles from one pass over the (topic, undecoded message) pairs of `candidate_topics`.
+
+    Reads `messages` only until each JointState topic has shown its first message (usually
+    the first few), holding those back; `names_of` gets the first message of each JointState
+    topic and returns its joint names. Returns the roles and the pairs of the topics they read,
+    the held ones first, the rest still unread: so a reader decodes in one pass, holding no
+    more than the messages before the roles are known.
+    """
+    states = {i.topic for i in listing if i.kind is Kind.JOINT_STATE and i.count > 0}
+    first: dict[str, T] = {}
+    held: list[tuple[str, T]] = []
+    for topic, message in messages:
+        held.append((topic, message))
+        if topic in states:
+            first.setdefault(topic, message)
+        if len(first) == len(states):
+            break
+    roles = assign_roles(listing, topic_map, names_of(first))
+    read = read_topics(roles)
+    return roles, ((t, m) for t, m in itertools.chain(held, messages) if t in read)
 
 
 def check_not_empty(path: str, listing: Sequence[TopicInfo], notes: Sequence[str] = ()) -> None:

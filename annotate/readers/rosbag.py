@@ -9,12 +9,13 @@ metadata.yaml promises was cut short and is refused.
 
 from __future__ import annotations
 
+import contextlib
 import sqlite3
 import struct
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path, PurePath
-from typing import Any, Literal
+from typing import Any, Literal, NoReturn
 
 import apsw
 import numpy as np
@@ -39,11 +40,14 @@ from annotate.readers.ros_messages import Kind, canonical_type, joint_state, sta
 from annotate.readers.ros_roles import (
     TopicInfo,
     assign_roles,
+    candidate_topics,
     check_not_empty,
     missing_reason,
+    read_topics,
+    settle_roles,
     stream_info,
 )
-from annotate.topic_map import load_topic_map
+from annotate.topic_map import TopicMap, load_topic_map
 
 BagFormat = Literal["rosbag1", "rosbag2"]
 ROSBAG1_MAGIC = b"#ROSBAG V2.0\n"
@@ -75,6 +79,7 @@ LIBRARY_ERRORS: tuple[type[Exception], ...] = (
     ArithmeticError,  # OverflowError from absurd lengths in damaged records
 )
 _NO_DEFINITIONS = "no type definitions"
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
 def _reason(err: BaseException) -> str:
@@ -115,7 +120,8 @@ def _raw_reader(path: Path, fmt: BagFormat) -> rosbag1.Reader | rosbag2.Reader:
 
 def _bag_info(bag: Path) -> dict[str, Any]:
     """metadata.yaml's `rosbag2_bagfile_information` (errors are the caller's to translate)."""
-    info = yaml.safe_load((bag / METADATA).read_text(encoding="utf-8"))
+    # libyaml's loader where PyYAML has it: the pure-Python one takes milliseconds per bag.
+    info = yaml.load((bag / METADATA).read_text(encoding="utf-8"), Loader=_YAML_LOADER)
     info = info["rosbag2_bagfile_information"]
     if not isinstance(info, dict):
         raise ValueError(f"{METADATA} holds no rosbag2_bagfile_information mapping")
@@ -126,18 +132,28 @@ def _storage_files(bag: Path, info: dict[str, Any]) -> list[Path]:
     return [bag / PurePath(name).name for name in info["relative_file_paths"]]
 
 
-def storage_paths(bag: Path) -> list[Path]:
+def _metadata(bag: Path) -> dict[str, Any] | None:
+    """A rosbag2 folder's bag information; None for a bag file."""
+    return _bag_info(bag) if bag.is_dir() else None
+
+
+def _reads_storage_files(info: dict[str, Any] | None) -> bool:
+    """Whether AnyReader gets the storage files, not the folder (see `storage_paths`)."""
+    if info is None:
+        return False
+    compressed = str(info.get("compression_mode") or "").lower() not in ("", "none")
+    return info.get("storage_identifier") == "mcap" and not compressed
+
+
+def storage_paths(bag: Path, info: dict[str, Any] | None) -> list[Path]:
     """What to hand AnyReader: the bag, or an uncompressed mcap-storage bag's .mcap files.
 
     rosbags matches a folder's messages to metadata.yaml's topics by QoS profile too; when a
     recorder wrote other QoS into the .mcap than into metadata.yaml (ros2/rosbag2's own talker
     test bag) the folder reads as empty, while the storage files read fine on their own.
+    `info` is the folder's `_metadata`.
     """
-    if not bag.is_dir():
-        return [bag]
-    info = _bag_info(bag)
-    compressed = str(info.get("compression_mode") or "").lower() not in ("", "none")
-    if info.get("storage_identifier") != "mcap" or compressed:
+    if info is None or not _reads_storage_files(info):
         return [bag]
     return _storage_files(bag, info)
 
@@ -192,24 +208,26 @@ def check_sqlite_size(path: Path) -> None:
         )
 
 
-def _sqlite_files(bag: Path) -> list[Path]:
-    if bag.is_file():
+def _sqlite_files(bag: Path, info: dict[str, Any] | None) -> list[Path]:
+    if info is None:
         return [bag] if bag.suffix == ".db3" else []
-    info = _bag_info(bag)
     if info.get("storage_identifier") != "sqlite3":
         return []
     # A missing file is left to rosbags, which names every missing one.
     return [file for file in _storage_files(bag, info) if file.exists()]
 
 
-def _rosbag2_spans(bag: Path) -> dict[str, tuple[int, int]]:
+def _rosbag2_spans(bag: Path, info: dict[str, Any] | None) -> dict[str, tuple[int, int]]:
     spans: dict[str, tuple[int, int]] = {}
-    for path in storage_paths(bag):
+    for path in storage_paths(bag, info):
         with rosbag2.Reader(path) as reader:
             for topic, (low, high) in _spans(reader).items():
                 old = spans.get(topic, (low, high))
                 spans[topic] = (min(old[0], low), max(old[1], high))
     return spans
+
+
+RawMessage = tuple[Connection, int, bytes]  # what AnyReader.messages yields
 
 
 class _Decoder:
@@ -227,6 +245,7 @@ class _Decoder:
         return None
 
     def joint_names(self, infos: Sequence[TopicInfo]) -> dict[str, tuple[str, ...]]:
+        """Names of each JointState topic's first message, each read alone (`inspect`)."""
         names: dict[str, tuple[str, ...]] = {}
         for info in infos:
             if info.kind is Kind.JOINT_STATE and info.count > 0:
@@ -235,11 +254,18 @@ class _Decoder:
                     names[info.topic] = joint_state(first)[0]
         return names
 
+    def names_of(self, first: Mapping[str, RawMessage]) -> dict[str, tuple[str, ...]]:
+        """Names of the JointState messages `first` (per topic, as `messages` yields them)."""
+        return {
+            topic: joint_state(self.reader.deserialize(raw, conn.msgtype))[0]
+            for topic, (conn, _, raw) in first.items()
+        }
 
-@contextmanager
-def _any_reader(path: Path, typestore: Typestore | None) -> Iterator[_Decoder]:
+
+def _open_any(path: Path, info: dict[str, Any] | None, typestore: Typestore | None) -> _Decoder:
+    """The open AnyReader of bag `path` (`info`: its `_metadata`); the caller closes it."""
     try:
-        reader = AnyReader(storage_paths(path), default_typestore=typestore)
+        reader = AnyReader(storage_paths(path, info), default_typestore=typestore)
         reader.open()
     except AnyReaderError as err:
         if _NO_DEFINITIONS in str(err).lower():
@@ -249,10 +275,18 @@ def _any_reader(path: Path, typestore: Typestore | None) -> Iterator[_Decoder]:
                 "(e.g. ros2_humble, ros1_noetic) to decode it",
             ) from err
         raise
+    return _Decoder(reader)
+
+
+@contextmanager
+def _any_reader(
+    path: Path, info: dict[str, Any] | None, typestore: Typestore | None
+) -> Iterator[_Decoder]:
+    decoder = _open_any(path, info, typestore)
     try:
-        yield _Decoder(reader)
+        yield decoder
     finally:
-        reader.close()
+        decoder.reader.close()
 
 
 class RosbagReader:
@@ -272,80 +306,125 @@ class RosbagReader:
             _head(path).startswith(ROSBAG1_MAGIC) or path.suffix.lower() == ".bag"
         )
 
-    def _listing(self, bag: Path) -> tuple[list[TopicInfo], dict[str, tuple[int, int]]]:
+    def _checked(self, bag: Path) -> dict[str, Any] | None:
+        """The checks before opening a bag; returns its `_metadata`."""
         if bag.is_file() and bag.stat().st_size == 0:
             raise BadInputError(str(bag), "empty file")
         with _boundary(bag, self.name):
+            info = _metadata(bag) if self.name == "rosbag2" else None
             if self.name == "rosbag2":
-                for storage in _sqlite_files(bag):
+                for storage in _sqlite_files(bag, info):
                     check_sqlite_size(storage)
+        return info
+
+    def _listing(
+        self, bag: Path, info: dict[str, Any] | None, spans: bool
+    ) -> tuple[list[TopicInfo], dict[str, tuple[int, int]]]:
+        """Topics from the raw readers, which need no message types; with `spans` the first
+        and last log time per topic (for rosbag2 a pass over every message)."""
+        with _boundary(bag, self.name):
             with _raw_reader(bag, self.name) as reader:
                 infos = _topic_infos(reader.connections)
-                if self.name == "rosbag1":
+                if spans and self.name == "rosbag1":
                     return infos, _spans(reader)
-            return infos, _rosbag2_spans(bag)
+            return infos, _rosbag2_spans(bag, info) if spans else {}
+
+    def _refuse(
+        self, bag: Path, info: dict[str, Any] | None, topic_map: TopicMap, err: Exception
+    ) -> NoReturn:
+        """Why a bag does not open: what its listing lacks first, else `err` itself."""
+        infos, _ = self._listing(bag, info, spans=False)
+        check_not_empty(str(bag), infos)
+        roles = assign_roles(infos, topic_map)
+        if roles.missing():
+            raise BadInputError(str(bag), missing_reason(roles)) from err
+        if isinstance(err, BadInputError):
+            raise err
+        raise BadInputError(str(bag), f"cannot read {self.name}: {_reason(err)}") from err
 
     def episodes(self, path: Path, options: ReadOptions) -> Iterator[Demo]:
         topic_map = load_topic_map(options.topic_map)
         bag = bag_path(path)
-        infos, _ = self._listing(bag)
-        check_not_empty(str(bag), infos)
-        # Decide what is missing from the types alone, so a bag we cannot decode (service
-        # types rosbags cannot parse, no definitions) still says which roles it lacks.
-        roles = assign_roles(infos, topic_map)
-        if roles.missing():
-            raise BadInputError(str(bag), missing_reason(roles))
-        typestore = typestore_for(bag, options.typestore)
-        with _boundary(bag, self.name), _any_reader(bag, typestore) as decoder:
-            roles = assign_roles(infos, topic_map, decoder.joint_names(infos))
+        info = self._checked(bag)
+        # The bag is opened once, by AnyReader, whose connections list it. Where it does not
+        # open (no definitions, a bad --typestore, damage), `_refuse` lists it with the raw
+        # readers so that an empty bag or missing roles are named first, as `inspect` would.
+        try:
+            decoder = _open_any(bag, info, typestore_for(bag, options.typestore))
+        except (BadInputError, *LIBRARY_ERRORS) as err:
+            self._refuse(bag, info, topic_map, err)
+        with _boundary(bag, self.name), contextlib.closing(decoder.reader):
+            infos = self._infos(bag, info, decoder)
+            check_not_empty(str(bag), infos)
+            # JointState names only take roles away: what the types lack is missing anyway.
+            roles = assign_roles(infos, topic_map)
             if roles.missing():
                 raise BadInputError(str(bag), missing_reason(roles))
-            texts = [t for t in (roles.instruction, roles.task) if t]
-            wanted = {*roles.stream_topics(), *texts}
-            promised = {info.topic: info.count for info in infos}
-            topics = self._decode(bag, decoder, wanted, promised)
+            candidates = decoder.connections(candidate_topics(infos, topic_map))
+            stream = ((c.topic, (c, t, raw)) for c, t, raw in decoder.reader.messages(candidates))
+            roles, messages = settle_roles(infos, topic_map, stream, decoder.names_of)
+            if roles.missing():
+                raise BadInputError(str(bag), missing_reason(roles))
+            promised = {i.topic: i.count for i in infos}
+            topics = self._decode(bag, decoder, messages, read_topics(roles), promised)
         source = Source(str(bag), self.name, file_sha256(bag), bag.name)
         yield build_demo(source, roles, topics, topic_map, options)
 
+    def _infos(self, bag: Path, info: dict[str, Any] | None, decoder: _Decoder) -> list[TopicInfo]:
+        """The topics and counts: AnyReader's connections, metadata.yaml's for a folder.
+
+        AnyReader reads an mcap-storage folder's .mcap files (`storage_paths`), so their
+        listing comes from the folder's raw reader, as metadata.yaml counts them.
+        """
+        if not _reads_storage_files(info):
+            return _topic_infos(decoder.reader.connections)
+        with _raw_reader(bag, self.name) as reader:
+            return _topic_infos(reader.connections)
+
     def _decode(
-        self, bag: Path, decoder: _Decoder, wanted: set[str], promised: dict[str, int]
+        self,
+        bag: Path,
+        decoder: _Decoder,
+        messages: Iterable[tuple[str, RawMessage]],
+        wanted: set[str],
+        promised: dict[str, int],
     ) -> dict[str, TopicMessages]:
         stamps: dict[str, list[int]] = {t: [] for t in wanted}
-        messages: dict[str, list[Any]] = {t: [] for t in wanted}
-        connections = decoder.connections(wanted)
-        for conn, time, raw in decoder.reader.messages(connections=connections):
+        decoded: dict[str, list[Any]] = {t: [] for t in wanted}
+        for topic, (conn, time, raw) in messages:
             try:
                 message = decoder.reader.deserialize(raw, conn.msgtype)
-                stamps[conn.topic].append(stamp_ns(message, time))
+                stamps[topic].append(stamp_ns(message, time))
             except LIBRARY_ERRORS as err:
                 reason = f"cannot decode message logged at {time} ns: {_reason(err)}"
-                raise BadInputError(str(bag), reason, topic=conn.topic) from err
-            messages[conn.topic].append(message)
+                raise BadInputError(str(bag), reason, topic=topic) from err
+            decoded[topic].append(message)
         if self.name == "rosbag2":
             # rosbag2 counts come from metadata.yaml: a storage file cut short reads "fine"
             # as long as sqlite finds intact pages, so compare.
             for topic in wanted:
-                if len(messages[topic]) < promised.get(topic, 0):
+                if len(decoded[topic]) < promised.get(topic, 0):
                     raise BadInputError(
                         str(bag),
                         f"{METADATA} promises {promised[topic]} messages, the storage holds "
-                        f"{len(messages[topic])} (truncated bag?)",
+                        f"{len(decoded[topic])} (truncated bag?)",
                         topic=topic,
                     )
-        types = {c.topic: canonical_type(c.msgtype) for c in connections}
+        types = {c.topic: canonical_type(c.msgtype) for c in decoder.connections(wanted)}
         return {
-            t: TopicMessages(t, types.get(t, ""), np.array(stamps[t], dtype=np.int64), messages[t])
+            t: TopicMessages(t, types.get(t, ""), np.array(stamps[t], dtype=np.int64), decoded[t])
             for t in wanted
         }
 
     def inspect(self, path: Path, options: ReadOptions) -> Inspection:
         topic_map = load_topic_map(options.topic_map)
         bag = bag_path(path)
-        infos, spans = self._listing(bag)
+        info = self._checked(bag)
+        infos, spans = self._listing(bag, info, spans=True)
         notes: list[str] = []
         try:
             typestore = typestore_for(bag, options.typestore)
-            with _boundary(bag, self.name), _any_reader(bag, typestore) as decoder:
+            with _boundary(bag, self.name), _any_reader(bag, info, typestore) as decoder:
                 roles = assign_roles(infos, topic_map, decoder.joint_names(infos))
         except BadInputError as err:
             # Listing worked, decoding does not: report the topics by type alone.

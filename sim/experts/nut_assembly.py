@@ -14,6 +14,7 @@ from sim.env import SimEnv
 from sim.experts.base import (
     CLOSE,
     OPEN,
+    POS_SCALE,
     ScriptedExpert,
     matrix_to_axis_angle,
     orient,
@@ -25,17 +26,21 @@ from sim.experts.base import (
 from sim.observation import Observation
 
 HOVER = 0.06  # m above the grasp point before descending
-GRASP_OUT = 0.01  # m past the handle site, away from the nut's ring, so the fingers clear it
+GRASP_OUT = 0.015  # m past the handle site, away from the nut's ring, so the fingers clear it
+UNDERSHOOT = 0.012  # m the descent aims below the handle centre
 GRASP_STEPS = 10  # control steps to close the fingers
 MISSED = 0.1  # gripper opening (0..1) below which the fingers closed on nothing
 CARRY_Z = 1.0  # m, nut height while carrying: its bottom clears the 0.95 m peg top
 RELEASE_Z = 0.89  # m, nut height at release: well below the peg top, so it slides down it
+INSERT_STEP = 0.6  # position command cap while inserting (x 0.05 m)
 RELEASE_STEPS = 8  # control steps to open the fingers
 RETREAT = 0.1  # m to rise after releasing
 ROT_TOL = 0.1  # rotation command (action units, x 0.5 rad) accepted as aligned
 HAND_SPEED = 0.012  # m per step the hand moves at a full position command
 TURN_MAX = 0.5  # rotation command cap: turning faster swings the hand up to 12 cm off its path
 TURN_SPEED = 0.048  # rad per step the hand turns at TURN_MAX
+DAMPING = 1.0  # position command per (step velocity / 0.05 m)
+SETTLED = 0.005  # m per step: a hand this slow has stopped swinging
 STALLED = 0.002  # m per step: a descending hand this slow rests on the nut or the table
 YAW_TOL = 0.1  # rad, nut yaw error accepted before inserting; the square hole clears ~0.3 rad
 ALIGN_TOL = 0.004  # m, nut-centre-to-peg xy error accepted before inserting
@@ -52,15 +57,15 @@ def _turn(eef_quat: np.ndarray, target: np.ndarray) -> np.ndarray:
     return np.clip(orient(eef_quat, target), -TURN_MAX, TURN_MAX)
 
 
-def _paced(eef: np.ndarray, target: np.ndarray, turn: float) -> np.ndarray:
-    """Position command slowed to arrive with a `turn` (rad) still to make.
+def _paced(eef: np.ndarray, vel: np.ndarray, target: np.ndarray, turn: float) -> np.ndarray:
+    """Damped position command, slowed to arrive with a `turn` (rad) still to make.
 
-    A hand that arrived first would wait, still, inside its phase: a segmenter would see a stop
-    there but no phase change.
+    Damping: the arm lags its commands and would overshoot, then creep back. Pacing: a hand that
+    arrived first would wait, still, inside its phase, where a segmenter would see a stop.
     """
     steps = max(abs(turn) / TURN_SPEED, 1.0)
     pace = np.clip(np.linalg.norm(target - eef) / HAND_SPEED / steps, 0.15, 1.0)
-    return servo(eef, target, max_step=pace)
+    return np.clip(servo(eef, target, max_step=pace) - DAMPING * vel / POS_SCALE, -1.0, 1.0)
 
 
 def _wrap(angle: float, period: float = 2 * np.pi) -> float:
@@ -131,20 +136,27 @@ class NutAssemblyExpert(ScriptedExpert):
         if m.phase in ("lift", "carry", "insert") and obs.gripper < MISSED:
             m.go("approach")  # the nut slipped out: open and grasp it again from where it lies
             self._plan_grasp(env, obs)
-        moved, self.last_eef = np.linalg.norm(eef - getattr(self, "last_eef", eef)), eef
+        vel, self.last_eef = eef - getattr(self, "last_eef", eef), eef  # m per step
+        moved = np.linalg.norm(vel)
         if m.phase == "approach":
             target = self._grasp_point(env) + [0.0, 0.0, HOVER]
             rot = _turn(obs.eef_quat, self.grasp_rot)
-            if np.linalg.norm(target - eef) < 0.01 and np.linalg.norm(rot) < ROT_TOL:
+            # Loose in xy: the creep onto a tight target would be a stop; the descent centres it.
+            near = np.linalg.norm((target - eef)[:2]) < 0.012 and abs(target[2] - eef[2]) < 0.02
+            # Settled too: a hand still moving drifts on while it descends.
+            if near and moved < SETTLED and np.linalg.norm(rot) < ROT_TOL:
                 m.go("descend")
             turn = matrix_to_axis_angle(self.grasp_rot @ quat_to_matrix(obs.eef_quat).T)
-            return _paced(eef, target, float(np.linalg.norm(turn))), OPEN, rot
+            return _paced(eef, vel, target, float(np.linalg.norm(turn))), OPEN, rot
         if m.phase == "descend":
             target = self._grasp_point(env)
-            close = np.linalg.norm(target - eef) < 0.006
-            if close or (m.steps > 3 and moved < STALLED and eef[2] - target[2] < 0.015):
+            low = eef[2] - target[2]
+            if low < 0.004 or (m.steps > 3 and moved < STALLED and low < 0.015):
                 m.go("grasp")
-            return servo(eef, target), OPEN, _turn(obs.eef_quat, self.grasp_rot)
+            # Aim below the handle: near the table the arm settles ~1 cm short of its target, and
+            # a shallow pinch lets the nut slip out.
+            down = servo(eef, target - [0.0, 0.0, UNDERSHOOT])
+            return down, OPEN, _turn(obs.eef_quat, self.grasp_rot)
         if m.phase == "grasp":
             if m.steps >= GRASP_STEPS:
                 m.go("lift")
@@ -174,11 +186,14 @@ class NutAssemblyExpert(ScriptedExpert):
         if m.phase == "carry":
             if np.linalg.norm(error) < ALIGN_TOL and turned:
                 m.go("insert")
-            return _paced(eef, over_peg + [0.0, 0.0, CARRY_Z - nut[2]], remaining), CLOSE, rot
+            return _paced(eef, vel, over_peg + [0.0, 0.0, CARRY_Z - nut[2]], remaining), CLOSE, rot
         if m.phase == "insert":
             if nut[2] < RELEASE_Z:
                 m.go("release")
-            return servo(eef, over_peg + [0.0, 0.0, RELEASE_Z - nut[2] - 0.01]), CLOSE, rot
+            # Aim below the release height, so that the hand does not slow before it; slowly, so
+            # that the nut stays centred on the peg instead of catching on it.
+            target = over_peg + [0.0, 0.0, RELEASE_Z - nut[2] - 0.03]
+            return servo(eef, target, max_step=INSERT_STEP), CLOSE, rot
         # A zero rotation command holds the current orientation: the nut's turn is kept.
         if m.phase == "release":
             if m.steps >= RELEASE_STEPS:

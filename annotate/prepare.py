@@ -1,0 +1,169 @@
+"""The map step of a run: one input -> its episodes read, segmented (Phase 1) and encoded.
+
+It runs in worker processes (or Ray tasks), so it takes and returns only picklable values and
+keeps no state; what comes back is small (JPEG bytes, not decoded frames).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from annotate.config import AnnotateConfig
+from annotate.demo import Demo, Source, SyncReport
+from annotate.errors import BadInputError
+from annotate.grounding import MotionSummary, SegmentView
+from annotate.readers import detect, get_reader
+from annotate.segment import SegmentResult, segment
+from annotate.shards import state_names
+
+
+@dataclass(frozen=True)
+class PreparedEpisode:
+    """One episode after Phase 1, ready for grounding and writing.
+
+    state float32 (T, 8 + J) laid out as `shards.state_names(J)`; action float32 (T, A);
+    images camera -> T JPEG byte strings; segments (start, end exclusive, boundary);
+    views: what the grounder sees per segment; speed (T,) m/s and gripper (T,) for previews.
+    """
+
+    episode_id: str
+    task: str
+    instruction: str
+    source: Source
+    timestamps: np.ndarray
+    state: np.ndarray
+    state_names: tuple[str, ...]
+    action: np.ndarray
+    images: dict[str, list[bytes]]
+    segments: tuple[tuple[int, int, str], ...]
+    views: tuple[SegmentView, ...]
+    speed: np.ndarray
+    gripper: np.ndarray
+    sync: SyncReport
+
+    @property
+    def length(self) -> int:
+        return int(self.timestamps.shape[0])
+
+
+@dataclass(frozen=True)
+class PreparedInput:
+    """Everything one input gave: its episodes, or the one-line error that stopped it."""
+
+    path: str
+    episodes: tuple[PreparedEpisode, ...]
+    error: str | None = None
+    known: int = 0  # episodes left out because the shards already hold them
+
+
+def _jpeg(image: np.ndarray, quality: int) -> bytes:
+    ok, data = cv2.imencode(
+        ".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality]
+    )
+    if not ok:
+        raise BadInputError("<frame>", "JPEG encoding failed")
+    return bytes(data.tobytes())
+
+
+def _key_frame_indices(start: int, end: int, count: int) -> list[int]:
+    if count <= 0:
+        return []
+    return sorted({round(float(i)) for i in np.linspace(start, end - 1, count)})
+
+
+def _views(demo: Demo, result: SegmentResult, key_frames: int) -> tuple[SegmentView, ...]:
+    camera = sorted(demo.images)[0] if demo.images else ""
+    summaries = [
+        MotionSummary.from_arrays(
+            demo.eef_pos[s.start : s.end],
+            demo.gripper[s.start : s.end],
+            demo.timestamps[s.start : s.end],
+        )
+        for s in result.segments
+    ]
+    views: list[SegmentView] = []
+    grasps = releases = 0
+    for i, seg in enumerate(result.segments):
+        picks = _key_frame_indices(seg.start, seg.end, key_frames) if camera else []
+        frames = tuple(demo.images[camera][j] for j in picks)
+        views.append(
+            SegmentView(
+                episode_id=demo.episode_id,
+                task=demo.task,
+                instruction=demo.instruction,
+                segment_index=i,
+                start=seg.start,
+                end=seg.end,
+                boundary=seg.boundary,
+                motion=summaries[i],
+                key_frames=frames,
+                camera=camera,
+                grasps_before=grasps,
+                releases_before=releases,
+                previous=summaries[i - 1] if i > 0 else None,
+                next=summaries[i + 1] if i + 1 < len(summaries) else None,
+                segment_count=len(summaries),
+            )
+        )
+        event = summaries[i].gripper_event
+        grasps += event == "close"
+        releases += event == "open" and grasps > releases
+    return tuple(views)
+
+
+def prepare_demo(demo: Demo, config: AnnotateConfig) -> PreparedEpisode:
+    """Phase 1 and encoding of one canonical demo."""
+    result = segment(demo, config.segment)
+    cameras = config.pipeline.cameras
+    chosen = sorted(demo.images) if cameras is None else list(cameras)
+    missing = [c for c in chosen if c not in demo.images]
+    if missing:
+        raise BadInputError(
+            demo.source.path, f"no camera {missing} (has {sorted(demo.images)})",
+            episode=demo.source.key,
+        )
+    joints = demo.joints if demo.joints is not None else np.zeros((demo.length, 0), np.float32)
+    state = np.concatenate(
+        [demo.eef_pos, demo.eef_quat, demo.gripper[:, None], joints], axis=1
+    ).astype(np.float32)
+    quality = config.pipeline.jpeg_quality
+    return PreparedEpisode(
+        episode_id=demo.episode_id,
+        task=demo.task,
+        instruction=demo.instruction,
+        source=demo.source,
+        timestamps=demo.timestamps,
+        state=state,
+        state_names=state_names(joints.shape[1]),
+        action=demo.actions.astype(np.float32),
+        images={cam: [_jpeg(frame, quality) for frame in demo.images[cam]] for cam in chosen},
+        segments=tuple((s.start, s.end, s.boundary) for s in result.segments),
+        views=_views(demo, result, config.pipeline.key_frames),
+        speed=np.asarray(result.speed, dtype=np.float32),
+        gripper=np.asarray(result.gripper, dtype=np.float32),
+        sync=demo.sync,
+    )
+
+
+def prepare_input(path: str, config: AnnotateConfig, skip: frozenset[str]) -> PreparedInput:
+    """Read, segment and encode every episode of one input (episodes in `skip` are left out).
+
+    A bad input gives a `PreparedInput` with `error` set (and the episodes before the bad one),
+    so that the caller decides between stopping and `--skip-bad`.
+    """
+    episodes: list[PreparedEpisode] = []
+    known = 0
+    try:
+        reader = get_reader(config.pipeline.format or detect(Path(path)))
+        for demo in reader.episodes(Path(path), config.read):
+            if demo.episode_id in skip:
+                known += 1
+            else:
+                episodes.append(prepare_demo(demo, config))
+    except BadInputError as error:
+        return PreparedInput(path, tuple(episodes), str(error), known)
+    return PreparedInput(path, tuple(episodes), None, known)

@@ -1,0 +1,240 @@
+"""Phase 1 boundaries against the experts' hidden phase labels, per task; Rule 1 on real demos.
+
+Simulated suite: the recorder writes N demos per task (no cameras, HDF5) with a
+`<stem>.phases.json` sidecar; each demo is read back with the HDF5 reader, segmented with the
+default `SegmentConfig`, and its boundaries are matched one-to-one with the phase starts (all but
+frame 0) within +-TOL frames. Precision = matched / predicted, recall = matched / labelled.
+
+Two columns more, "seen": the same with the phase starts that the robot state does not show
+counted as don't-care (a boundary near one is neither right nor wrong, and it is not missed):
+the phase starts in UNSEEN (measured, docs/SEGMENTATION.md), and any phase starting fewer than
+`min_segment` frames before the demo ends (no segment can be that short). Also printed: which
+phase starts are missed and the mean offset (found - labelled, frames) per phase.
+
+Real demos (tests/data/robosuite-human): how many debounced command flips (actions[:, -1]) are
+boundaries within +-2 frames, segments per demo, and the shortest segment.
+
+    .venv/bin/python bench/bench_segmentation.py [--demos DIR] [--tasks all] [--per-task 5]
+
+Results go into bench/results.json under "segmentation" (other keys are kept).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import os
+import tempfile
+import time
+from collections import defaultdict
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from annotate.readers import ReadOptions, get_reader
+from annotate.segment import SegmentConfig, segment
+from sim.recording import SIDECAR_SUFFIX, RecordConfig, record_demos
+from sim.tasks import parse_task_list
+
+RESULTS = Path(__file__).with_name("results.json")
+HUMAN = Path(__file__).resolve().parents[1] / "tests" / "data" / "robosuite-human"
+
+# Phase starts that the robot state does not show, measured (docs/SEGMENTATION.md).
+UNSEEN = {
+    # The lift expert passes its hover point without stopping: the path bends by 10-47 degrees
+    # and the speed dips only to 0.7-0.9 of its neighbours, less than the door expert's
+    # unlabelled slow-down (0.58) inside one phase.
+    ("lift", "descend"),
+}
+
+
+def match(found: list[int], labelled: list[int], tol: int) -> list[tuple[int, int]]:
+    """One-to-one pairs (f, l), |f - l| <= tol, of two sorted lists: a maximum matching."""
+    pairs, i, j = [], 0, 0
+    while i < len(found) and j < len(labelled):
+        if abs(found[i] - labelled[j]) <= tol:
+            pairs.append((found[i], labelled[j]))
+            i, j = i + 1, j + 1
+        elif found[i] < labelled[j]:
+            i += 1
+        else:
+            j += 1
+    return pairs
+
+
+def command_flips(command: np.ndarray, frames: int) -> list[int]:
+    """Sign flips of a -1/+1 command whose new sign holds `frames` frames (or to the end)."""
+    closed = command > 0
+    edges = [0, *(np.flatnonzero(np.diff(closed)) + 1).tolist(), len(closed)]
+    state, flips = bool(closed[0]), []
+    for s, e in itertools.pairwise(edges):
+        if bool(closed[s]) != state and (e - s >= frames or e == len(closed)):
+            state = bool(closed[s])
+            flips.append(s)
+    return flips
+
+
+def score_demo(
+    found: list[int], labels: list[dict[str, Any]], task: str, frames: int, tol: int, shortest: int
+) -> dict[str, Any]:
+    """Counts for one demo: raw and "seen" (unseen phase starts are don't-care)."""
+    truth = [(p["start"], p["phase"]) for p in labels[1:]]
+    unseen = {s for s, ph in truth if (task, ph) in UNSEEN or frames - s < shortest}
+    seen = [s for s, _ in truth if s not in unseen]
+    raw_pairs, seen_pairs = match(found, [s for s, _ in truth], tol), match(found, seen, tol)
+    hit = {f for f, _ in seen_pairs}
+    ignored = [f for f in found if f not in hit and any(abs(f - u) <= tol for u in unseen)]
+    names = dict(truth)
+    return {
+        "found": len(found),
+        "labelled": len(truth),
+        "matched": len(raw_pairs),
+        "seen_found": len(found) - len(ignored),
+        "seen_labelled": len(seen),
+        "seen_matched": len(seen_pairs),
+        "missed": [names[s] for s in sorted(set(names) - {lab for _, lab in raw_pairs})],
+        "offsets": [(names[lab], f - lab) for f, lab in raw_pairs],
+    }
+
+
+def _ratio(num: int, den: int) -> float:
+    return round(num / den, 3) if den else 1.0
+
+
+def evaluate(demos: Path, tasks: list[str], config: SegmentConfig, tol: int) -> dict[str, Any]:
+    """Per-task precision / recall / F1 of the default segmentation against the phase labels."""
+    reader = get_reader("hdf5")
+    table: dict[str, Any] = {}
+    for task in tasks:
+        counts: dict[str, int] = defaultdict(int)
+        segments, phases, missed = [], [], defaultdict(int)
+        offsets: dict[str, list[int]] = defaultdict(list)
+        for path in sorted((demos / task).glob(f"{task}_*.hdf5")):
+            labels = json.loads(path.with_name(path.stem + SIDECAR_SUFFIX).read_text())["phases"]
+            for demo in reader.episodes(path, ReadOptions()):
+                found = list(segment(demo, config).boundaries)
+                row = score_demo(found, labels, task, demo.length, tol, config.min_segment)
+                for key in ("found", "labelled", "matched"):
+                    counts[key] += row[key]
+                    counts[f"seen_{key}"] += row[f"seen_{key}"]
+                segments.append(len(found) + 1)
+                phases.append(len(labels))
+                for name in row["missed"]:
+                    missed[name] += 1
+                for name, offset in row["offsets"]:
+                    offsets[name].append(offset)
+        if not segments:
+            continue
+        p = _ratio(counts["matched"], counts["found"])
+        r = _ratio(counts["matched"], counts["labelled"])
+        table[task] = {
+            "demos": len(segments),
+            "precision": p,
+            "recall": r,
+            "f1": round(2 * p * r / (p + r), 3) if p + r else 0.0,
+            "seen_precision": _ratio(counts["seen_matched"], counts["seen_found"]),
+            "seen_recall": _ratio(counts["seen_matched"], counts["seen_labelled"]),
+            "mean_segments": round(float(np.mean(segments)), 2),
+            "mean_phases": round(float(np.mean(phases)), 2),
+            "missed": dict(sorted(missed.items())),
+            "mean_offset": {k: round(float(np.mean(v)), 2) for k, v in sorted(offsets.items())},
+        }
+    return table
+
+
+def real(config: SegmentConfig) -> dict[str, Any]:
+    """Rule 1 against the recorded commands, and segment counts, on the real human demos."""
+    reader = get_reader("hdf5")
+    rows: dict[str, Any] = {}
+    for path in sorted(HUMAN.glob("*.hdf5")):
+        for k, demo in enumerate(reader.episodes(path, ReadOptions())):
+            result = segment(demo, config)
+            flips = command_flips(demo.actions[:, -1], config.gripper_debounce)
+            kinds = [s.boundary for s in result.segments]
+            rows[f"{path.stem}#{k}"] = {
+                "frames": demo.length,
+                "gripper_source": result.gripper_source,
+                "command_flips": len(flips),
+                "flips_at_boundary": sum(
+                    any(abs(b - f) <= 2 for b in result.boundaries) for f in flips
+                ),
+                "segments": len(result.segments),
+                "gripper_boundaries": kinds.count("gripper"),
+                "motion_boundaries": kinds.count("motion"),
+                "shortest": min(s.length for s in result.segments),
+                "median_length": float(np.median([s.length for s in result.segments])),
+            }
+    return rows
+
+
+def _print(table: dict[str, Any], rows: dict[str, Any], tol: int) -> None:
+    print(f"\nsimulated suite: boundaries within +-{tol} frames of the phase starts")
+    head = ("task", "demos", "prec", "recall", "F1", "seenP", "seenR", "segs", "phases")
+    print(f"{head[0]:20s}" + "".join(f"{h:>7s}" for h in head[1:]))
+    for task, r in table.items():
+        values = [r[k] for k in ("precision", "recall", "f1", "seen_precision", "seen_recall")]
+        print(
+            f"{task:20s}{r['demos']:7d}" + "".join(f"{v:7.3f}" for v in values)
+            + f"{r['mean_segments']:7.2f}{r['mean_phases']:7.2f}"
+        )
+    for task, r in table.items():
+        print(f"  {task}: missed {r['missed'] or '-'}; mean offset {r['mean_offset']}")
+    print("\nreal robosuite teleoperation (tests/data/robosuite-human)")
+    for name, r in rows.items():
+        print(
+            f"  {name:26s}{r['frames']:5d} frames {r['gripper_source']:16s}"
+            f" flips at a boundary {r['flips_at_boundary']}/{r['command_flips']}"
+            f"  segments {r['segments']:3d} (gripper {r['gripper_boundaries']},"
+            f" motion {r['motion_boundaries']}) shortest {r['shortest']}"
+            f" median {r['median_length']:.0f}"
+        )
+
+
+def _merge_results(entry: dict[str, Any]) -> None:
+    """Put `entry` under "segmentation" in results.json, keeping every other key (atomic)."""
+    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+    results["segmentation"] = entry
+    fd, tmp = tempfile.mkstemp(dir=RESULTS.parent, prefix=".results.", suffix=".tmp")
+    with os.fdopen(fd, "w") as handle:
+        handle.write(json.dumps(results, indent=1, sort_keys=True) + "\n")
+    os.replace(tmp, RESULTS)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--demos", type=Path, help="a recording to reuse (recorded if absent)")
+    parser.add_argument("--tasks", default="all")
+    parser.add_argument("--per-task", type=int, default=5)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--tolerance", type=int, default=3, help="frames")
+    parser.add_argument("--no-save", action="store_true", help="print only")
+    args = parser.parse_args()
+    tasks = [spec.id for spec in parse_task_list(args.tasks)]
+    config = SegmentConfig()
+    begin = time.perf_counter()
+    with tempfile.TemporaryDirectory() as scratch:
+        demos = args.demos or Path(scratch) / "demos"
+        if not (demos / "recording.json").exists():
+            record_demos(RecordConfig(tuple(tasks), args.per_task, "hdf5", demos, args.seed, ()))
+        table = evaluate(demos, tasks, config, args.tolerance)
+    rows = real(config)
+    _print(table, rows, args.tolerance)
+    if not args.no_save:
+        _merge_results(
+            {
+                "tolerance_frames": args.tolerance,
+                "seed": args.seed,
+                "per_task": args.per_task,
+                "config": asdict(config),
+                "simulated": table,
+                "real": rows,
+                "seconds": round(time.perf_counter() - begin, 1),
+            }
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,265 @@
+"""Phase 1 segmentation: hand-made trajectories, the real human demos, the simulated suite.
+
+The simulated checks compare boundaries with the recorder's hidden phase labels
+(`<stem>.phases.json`), which only tests and benches read; bench/bench_segmentation.py holds
+the scoring used here and prints the full per-task table.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import itertools
+from dataclasses import replace
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+import pytest
+
+from annotate.demo import Demo, Source
+from annotate.errors import AnnotateError
+from annotate.readers import ReadOptions, get_reader
+from annotate.segment import Segment, SegmentConfig, SegmentResult, segment
+
+ROOT = Path(__file__).resolve().parents[2]
+HUMAN = sorted((ROOT / "tests" / "data" / "robosuite-human").glob("*.hdf5"))
+RATE = 20.0  # Hz, the control rate of every demo here
+
+
+def _bench() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("bench_segmentation", ROOT / "bench" / "bench_segmentation.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def make_demo(
+    velocity: np.ndarray, opening: np.ndarray, command: np.ndarray | None = None
+) -> Demo:
+    """A demo at 20 Hz whose eef moves with `velocity` (T, 3) m/s: row t is action t's motion.
+
+    actions: (T, 7) with the command (-1 open, +1 close) last, or (T, 6) without one.
+    """
+    t = velocity.shape[0]
+    pos = np.zeros((t, 3))
+    pos[1:] = np.cumsum(velocity[:-1] / RATE, axis=0)
+    quat = np.tile([0.0, 0.0, 0.0, 1.0], (t, 1))
+    actions = velocity / 0.5 if command is None else np.hstack([velocity / 0.5, np.zeros((t, 3)), command[:, None]])
+    return Demo(
+        episode_id="synthetic",
+        task="synthetic",
+        instruction="",
+        timestamps=np.arange(t) / RATE,
+        images={},
+        eef_pos=pos.astype(np.float32),
+        eef_quat=quat.astype(np.float32),
+        gripper=np.clip(opening, 0.0, 1.0).astype(np.float32),
+        joints=None,
+        actions=actions.astype(np.float32),
+        source=Source("synthetic", "synthetic", "0" * 64, "0"),
+    )
+
+
+# The clean pick: approach, stop, close, lift, carry, lower, stop, open, rest (frames).
+PICK_LENGTH = 92
+CLOSE_AT, OPEN_AT = 25, 82
+PICK_EXPECTED = [(20, "motion"), (25, "gripper"), (31, "motion"), (45, "motion"), (65, "motion"), (77, "motion"), (82, "gripper")]
+
+
+def clean_pick(opening_noise: float = 0.0, with_command: bool = True, seed: int = 0) -> Demo:
+    velocity = np.zeros((PICK_LENGTH, 3))
+    velocity[0:20] = [0.15, 0.0, -0.1]  # approach, 0.18 m/s
+    velocity[31:45] = [0.0, 0.0, 0.15]  # lift
+    velocity[45:65] = [0.15, 0.0, 0.0]  # carry: a 90 degree turn without stopping
+    velocity[65:77] = [0.0, 0.0, -0.15]  # lower: another turn
+    opening = np.ones(PICK_LENGTH)
+    opening[CLOSE_AT + 1 : CLOSE_AT + 6] = np.linspace(0.9, 0.5, 5)  # fingers close on the cube
+    opening[CLOSE_AT + 6 : OPEN_AT + 1] = 0.5
+    opening[OPEN_AT + 1 : OPEN_AT + 6] = np.linspace(0.6, 1.0, 5)
+    opening += np.random.default_rng(seed).normal(0.0, opening_noise, PICK_LENGTH)
+    command = np.where((np.arange(PICK_LENGTH) >= CLOSE_AT) & (np.arange(PICK_LENGTH) < OPEN_AT), 1.0, -1.0)
+    return make_demo(velocity, opening, command if with_command else None)
+
+
+def starts(result: SegmentResult) -> list[tuple[int, str]]:
+    return [(s.start, s.boundary) for s in result.segments[1:]]
+
+
+def assert_near(found: list[tuple[int, str]], expected: list[tuple[int, str]], tol: int = 2) -> None:
+    assert len(found) == len(expected), (found, expected)
+    for (frame, kind), (want, want_kind) in zip(found, expected, strict=True):
+        assert abs(frame - want) <= tol and kind == want_kind, (found, expected)
+
+
+def assert_valid(result: SegmentResult, length: int) -> None:
+    """Contiguous segments covering [0, length), indexed in order, the first one a "start"."""
+    segs = result.segments
+    assert segs[0].start == 0 and segs[-1].end == length and segs[0].boundary == "start"
+    assert [s.index for s in segs] == list(range(len(segs)))
+    assert all(a.end == b.start for a, b in itertools.pairwise(segs))
+    assert all(s.boundary in ("gripper", "motion") for s in segs[1:])
+    if length >= result.config.min_segment:
+        assert min(s.length for s in segs) >= result.config.min_segment
+    assert result.speed.shape == (length,) and result.gripper.shape == (length,)
+
+
+# --- hand-made trajectories -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("with_command", [True, False], ids=["opening+command", "opening"])
+def test_clean_pick_gives_the_expected_boundaries(with_command: bool) -> None:
+    result = segment(clean_pick(with_command=with_command))
+    assert_valid(result, PICK_LENGTH)
+    assert result.gripper_source == ("opening+command" if with_command else "opening")
+    assert_near(starts(result), PICK_EXPECTED)
+    # Rule 1 boundaries sit on the frame of the command (the last one at the old opening).
+    assert [f for f, k in starts(result) if k == "gripper"] == [CLOSE_AT, OPEN_AT]
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_finger_jitter_makes_no_boundary(seed: int) -> None:
+    noisy = segment(clean_pick(opening_noise=0.02, with_command=False, seed=seed))
+    assert_near(starts(noisy), PICK_EXPECTED)
+    # A gripper that stays open but jitters (contact, sensor noise): no Rule 1 boundary at all.
+    rng = np.random.default_rng(seed)
+    jitter = 0.97 + rng.normal(0.0, 0.02, 60)
+    still = segment(make_demo(np.zeros((60, 3)), jitter, -np.ones(60)))
+    assert [s.boundary for s in still.segments] == ["start"]
+
+
+def test_a_finger_bounce_while_holding_is_debounced() -> None:
+    demo = clean_pick(with_command=False)
+    opening = demo.gripper.copy()
+    opening[50:52] = 1.0  # the fingers spring open for 2 frames while the cube is held
+    result = segment(replace(demo, gripper=opening))
+    assert_near(starts(result), PICK_EXPECTED)
+    # ... and so is a command flicker shorter than the debounce (the real nut-assembly demo).
+    command = clean_pick().actions[:, -1].copy()
+    command[55:58] = -1.0
+    flicker = segment(make_demo(np.zeros((PICK_LENGTH, 3)), np.ones(PICK_LENGTH), command))
+    assert flicker.gripper_source == "command"
+    assert starts(flicker) == [(CLOSE_AT, "gripper"), (OPEN_AT, "gripper")]
+
+
+def test_a_sliver_is_merged_keeping_the_gripper_boundary() -> None:
+    # The arm stops 2 frames before the fingers close: a 2-frame segment, merged away.
+    velocity = np.zeros((60, 3))
+    velocity[:20] = [0.2, 0.0, 0.0]
+    velocity[40:] = [0.0, 0.0, 0.2]
+    opening = np.ones(60)
+    opening[23:28] = np.linspace(0.9, 0.5, 5)
+    opening[28:] = 0.5
+    command = np.where(np.arange(60) >= 22, 1.0, -1.0)
+    result = segment(make_demo(velocity, opening, command))
+    assert_valid(result, 60)
+    assert_near(starts(result), [(22, "gripper"), (40, "motion")], tol=1)
+    # A larger minimum merges more, and still keeps both gripper boundaries of the pick.
+    coarse = segment(clean_pick(), SegmentConfig(min_segment=12))
+    assert_valid(coarse, PICK_LENGTH)
+    assert {f for f, k in starts(coarse) if k == "gripper"} == {CLOSE_AT, OPEN_AT}
+    assert len(coarse.segments) < len(segment(clean_pick()).segments)
+
+
+def test_a_static_demo_is_one_segment() -> None:
+    for length in (1, 2, 50):
+        result = segment(make_demo(np.zeros((length, 3)), np.ones(length), -np.ones(length)))
+        assert result.segments == (Segment(0, 0, length, "start"),)
+        assert result.gripper_source == "command"  # the opening never moves
+    none = segment(make_demo(np.zeros((30, 3)), np.ones(30)))
+    assert none.gripper_source == "none" and len(none.segments) == 1
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_segments_always_cover_the_demo_and_are_deterministic(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    length = int(rng.integers(5, 300))
+    # Random moves and pauses, random grasps: whatever comes out must be a valid partition.
+    velocity = rng.normal(0.0, 0.15, (length, 3)) * (rng.random((length, 1)) < 0.7)
+    opening = np.repeat(rng.random(length // 5 + 1) > 0.5, 5)[:length] * 0.6 + 0.4
+    command = np.where(opening < 0.7, 1.0, -1.0)
+    config = SegmentConfig(min_segment=int(rng.integers(1, 8)))
+    demo = make_demo(velocity, opening + rng.normal(0.0, 0.03, length), command)
+    first, second = segment(demo, config), segment(demo, config)
+    assert_valid(first, length)
+    assert first.segments == second.segments
+    assert not first.speed.flags.writeable
+
+
+def test_config_is_validated() -> None:
+    bad = [
+        {"closed_below": 0.9},
+        {"gripper_signal": "fingers"},
+        {"moving_above": 0.01},
+        {"smooth_frames": 4},
+        {"min_segment": 0},
+        {"gripper_debounce": 1.5},
+        {"rotation_radius": -0.1},
+        {"turn_degrees": 200.0},
+    ]
+    for fields in bad:
+        with pytest.raises(AnnotateError, match="SegmentConfig"):
+            SegmentConfig(**fields)  # type: ignore[arg-type]
+
+
+# --- Rule 1 on the real human demos -----------------------------------------------------------
+
+
+def human_demos() -> list[tuple[str, Demo]]:
+    return [
+        (f"{path.stem}#{k}", demo)
+        for path in HUMAN
+        for k, demo in enumerate(get_reader("hdf5").episodes(path, ReadOptions()))
+    ]
+
+
+def test_every_command_flip_of_the_real_demos_is_a_boundary() -> None:
+    assert len(HUMAN) == 6
+    config = SegmentConfig()
+    flips_total = 0
+    for name, demo in human_demos():
+        result = segment(demo, config)
+        assert_valid(result, demo.length)
+        flips = _bench().command_flips(demo.actions[:, -1], config.gripper_debounce)
+        flips_total += len(flips)
+        for flip in flips:
+            near = [b for b in result.boundaries if abs(b - flip) <= 2]
+            assert near, f"{name}: command flip at {flip} is no boundary ({result.boundaries})"
+        assert min(s.length for s in result.segments) >= config.min_segment, name
+    assert flips_total == 18  # 1 + 1 + 4 + 8 + 2 + 3 x 1, the nut-assembly flicker debounced
+
+
+# --- the simulated suite against the experts' phase labels --------------------------------------
+
+FAST_TASKS = ("lift", "stack", "door", "pick-place-can")
+
+
+def _record(out: Path, tasks: tuple[str, ...], per_task: int) -> Path:
+    recording = pytest.importorskip("sim.recording")
+    recording.record_demos(recording.RecordConfig(tasks, per_task, "hdf5", out, 0, ()))
+    return out
+
+
+def _check(table: dict, tasks: tuple[str, ...]) -> None:
+    assert set(table) == set(tasks)
+    for task, row in table.items():
+        # Precision counts every boundary found; recall leaves out the phase starts the robot
+        # state does not show (bench UNSEEN, and phases shorter than the minimum segment).
+        assert row["precision"] >= 0.8, (task, row)
+        assert row["seen_precision"] >= 0.8 and row["seen_recall"] >= 0.8, (task, row)
+
+
+def test_boundaries_match_the_phase_labels_of_a_few_simulated_demos(tmp_path: Path) -> None:
+    demos = _record(tmp_path / "demos", FAST_TASKS, 2)
+    table = _bench().evaluate(demos, list(FAST_TASKS), SegmentConfig(), 3)
+    _check(table, FAST_TASKS)
+    for task in ("stack", "door", "pick-place-can"):  # every phase start there shows
+        assert table[task]["recall"] >= 0.8, (task, table[task])
+
+
+@pytest.mark.slow
+def test_boundaries_match_the_phase_labels_of_the_whole_suite(tmp_path: Path) -> None:
+    tasks = tuple(pytest.importorskip("sim.tasks").TASKS)
+    assert len(tasks) == 9
+    demos = _record(tmp_path / "demos", tasks, 5)
+    _check(_bench().evaluate(demos, list(tasks), SegmentConfig(), 3), tasks)

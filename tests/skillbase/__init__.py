@@ -1,0 +1,1 @@
+"""Tests of `skillbase`: the versioned JSON skill base."""
