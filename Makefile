@@ -4,9 +4,10 @@
 setup:
 	@scripts/setup.sh
 
-# The main job on the embedded default: record a small simulated demo set.
+# The main job on the embedded default: record simulated demos, annotate them into shards.
 demo: setup
-	.venv/bin/sce-sim record --tasks lift,stack --demos-per-task 3 --format hdf5 --out data/demos
+	.venv/bin/sce-sim record --tasks lift,stack,pick-place-can --demos-per-task 3 --format hdf5 --out data/demos
+	.venv/bin/sce-annotate data/demos --out data/shards --preview data/previews
 
 test: setup
 	.venv/bin/python -m pytest

@@ -192,10 +192,6 @@ def check_command(
         os.replace(tmp, report)
 
 
-if __name__ == "__main__":
-    app()
-
-
 def format_summary(summary: RunSummary) -> str:
     """The closing table of a run."""
     rows = [
@@ -268,7 +264,8 @@ def run_command(
                                  "kill loses at most this much work.")
     ] = None,
     resume: Annotated[
-        bool, typer.Option(help="Finish the interrupted last run in OUT (safe after kill -9).")
+        bool, typer.Option(help="Finish the interrupted last run in OUT (safe after kill -9; "
+                                 "same settings; workers and --skip-bad may change).")
     ] = False,
     preview: Annotated[
         Path | None, typer.Option(help="Write one PNG per episode here: key frames, segments "
@@ -355,3 +352,7 @@ def skills_command(
             typer.echo(format_diff(diff(old, new)))
     except SkillBaseError as error:
         _fail(error)
+
+
+if __name__ == "__main__":  # after every command is registered
+    app()

@@ -25,6 +25,9 @@ from annotate.readers.base import ReadOptions
 from annotate.segment_config import SegmentConfig
 
 Executor = Literal["local", "ray"]
+# Pipeline settings that change how a run executes, not what it writes (a resumed run may
+# change them).
+EXECUTION_SETTINGS = ("workers", "executor", "ray_address", "skip_bad")
 
 
 @dataclass(frozen=True)
@@ -90,6 +93,19 @@ class AnnotateConfig:
             section: plain(dataclasses.asdict(getattr(self, section)))
             for section in ("read", "segment", "grounding", "pipeline")
         }
+
+    def output_settings(self) -> dict[str, Any]:
+        """`to_json` without the settings that only decide how the run executes."""
+        return self.output_part(self.to_json())
+
+    @staticmethod
+    def output_part(settings: dict[str, Any]) -> dict[str, Any]:
+        """The settings (as `to_json` gives them) that change what a run writes: all but
+        EXECUTION_SETTINGS (the shards do not depend on the workers or on --skip-bad)."""
+        out = {section: dict(values) for section, values in settings.items()}
+        for key in EXECUTION_SETTINGS:
+            out.get("pipeline", {}).pop(key, None)
+        return out
 
 
 _SECTIONS: dict[str, type] = {

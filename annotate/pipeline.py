@@ -10,11 +10,12 @@ point loses at most the episodes since the last flush, and `--resume` redoes exa
 from __future__ import annotations
 
 import hashlib
+import json
+import os
 import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -24,12 +25,12 @@ from annotate.config import AnnotateConfig
 from annotate.errors import AnnotateError
 from annotate.executor import ordered_map
 from annotate.grounding import KnownSkill, get_grounder, ground_all
-from annotate.manifest import Manifest, load_manifest, save_manifest
+from annotate.manifest import MANIFEST, Manifest, load_manifest, save_manifest
 from annotate.prepare import PreparedEpisode, prepare_input
 from annotate.preview import write_preview
 from annotate.readers.detect import iter_inputs
 from annotate.shards import DATA_DIR, EpisodeRows, Layout, part_path, schema, write_part
-from skillbase import dumps, open_session, save
+from skillbase import SkillBase, dumps, open_session, save, utc_now
 
 SKILLBASE_COPY = "skillbase.json"
 
@@ -51,7 +52,42 @@ class RunSummary:
 
 
 def _now() -> str:
-    return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    return utc_now()  # honours SOURCE_DATE_EPOCH, like the skill base's stamps
+
+
+def _run_id(number: int, inputs: Path, config: AnnotateConfig) -> str:
+    """`run-NNNN-<8 hex>`: random, or under SOURCE_DATE_EPOCH derived from the inputs and the
+    settings, so that a reproducible rerun writes the same manifest and skill base history."""
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch is None:
+        suffix = uuid.uuid4().hex[:8]
+    else:
+        text = json.dumps([epoch, number, str(inputs), config.output_settings()], sort_keys=True)
+        suffix = hashlib.sha256(text.encode()).hexdigest()[:8]
+    return f"run-{number:04d}-{suffix}"
+
+
+def _flat(data: Any, prefix: str = "") -> dict[str, Any]:
+    if not isinstance(data, dict):
+        return {prefix: data}
+    out: dict[str, Any] = {}
+    for key, value in data.items():
+        out.update(_flat(value, f"{prefix}.{key}" if prefix else str(key)))
+    return out
+
+
+def _check_resume_settings(run: dict[str, Any], config: AnnotateConfig) -> None:
+    """A resumed run must write what the interrupted one would have: same output settings."""
+    before = _flat(AnnotateConfig.output_part(run.get("config") or {}))
+    now = _flat(config.output_settings())
+    changed = sorted(k for k in before.keys() | now.keys() if before.get(k) != now.get(k))
+    if changed:
+        key = changed[0]
+        more = f" (and {len(changed) - 1} more)" if len(changed) > 1 else ""
+        raise AnnotateError(
+            f"--resume needs the settings of run {run['run']}: {key} was {before.get(key)!r}, "
+            f"now {now.get(key)!r}{more}"
+        )
 
 
 def _sha256(path: Path) -> str:
@@ -59,7 +95,14 @@ def _sha256(path: Path) -> str:
 
 
 def _remove_leftovers(out: Path, manifest: Manifest) -> None:
-    """Parts the manifest does not list (an interrupted flush) and temporary files."""
+    """Parts the manifest does not list (an interrupted flush) and temporary files.
+
+    Call it with the skill base lock held: the copy's temporary file may be the base's own.
+    """
+    # A kill inside save_manifest or a skill base save leaves their temporary files behind.
+    for pattern in (f".{MANIFEST}.tmp-*", f".{SKILLBASE_COPY}.*.tmp"):
+        for path in out.glob(pattern):
+            path.unlink(missing_ok=True)
     data = out / DATA_DIR
     if not data.exists():
         return
@@ -156,6 +199,18 @@ class _Run:
             self.flush()
         return assigned
 
+    def write_copy(self, base: SkillBase) -> None:
+        """`out/skillbase.json` and the manifest's record of it, always together."""
+        copy = self.out / SKILLBASE_COPY
+        # When the base is the copy, commit() has written it (unless there was nothing yet).
+        if self.session.path.resolve() != copy.resolve() or not copy.exists():
+            save(base, copy)
+        self.manifest.skillbase = {
+            "version": base.version,
+            "sha256": hashlib.sha256(dumps(base).encode()).hexdigest(),
+            "skills": len(base.skills),
+        }
+
     def flush(self) -> None:
         """Write the open parts, commit the skill base, then the manifest (the commit point)."""
         if not self.entries:
@@ -180,14 +235,7 @@ class _Run:
         for entry in self.entries:
             file, start = where[entry["episode_id"]]
             entry["file"], entry["rows"] = file, [start, start + entry["frames"]]
-        base = self.session.commit()
-        save(base, self.out / SKILLBASE_COPY)
-        text = dumps(base)
-        self.manifest.skillbase = {
-            "version": base.version,
-            "sha256": hashlib.sha256(text.encode()).hexdigest(),
-            "skills": len(base.skills),
-        }
+        self.write_copy(self.session.commit())
         self.manifest.episodes.extend(self.entries)
         self.manifest.runs[-1]["episodes_added"] = (
             self.manifest.runs[-1].get("episodes_added", 0) + len(self.entries)
@@ -210,7 +258,8 @@ def annotate(
     """Annotate every demo under `inputs` into the shards folder `out` (see module docstring).
 
     skill_base: the versioned JSON skill base to grow (default: `out/skillbase.json`).
-    resume: continue the interrupted last run (its config is reused; the rest is kept).
+    resume: continue the interrupted last run (same output settings; what it committed is
+    kept); with no interrupted run (killed before its first manifest write) a run starts.
     """
     started = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
@@ -220,29 +269,32 @@ def annotate(
         raise AnnotateError(
             f"{out}: run {interrupted['run']} was interrupted; pass --resume to finish it"
         )
-    if resume and not interrupted:
-        raise AnnotateError(f"{out}: no interrupted run to resume")
-    _remove_leftovers(out, manifest)
     base_path = skill_base or out / SKILLBASE_COPY
     if interrupted:
+        _check_resume_settings(interrupted, config)
         run_id = str(interrupted["run"])
     else:
-        run_id = f"run-{len(manifest.runs):04d}-{uuid.uuid4().hex[:8]}"
+        run_id = _run_id(len(manifest.runs), inputs, config)
         manifest.runs.append(
             {
                 "run": run_id,
                 "inputs": str(inputs),
                 "config": config.to_json(),
-                "skillbase_path": str(base_path),
+                # Relative when it is the folder's own copy: the manifest does not depend on
+                # where the folder lives.
+                "skillbase_path": SKILLBASE_COPY if skill_base is None else str(base_path),
                 "started": _now(),
                 "finished": None,
+                "episodes_added": 0,
             }
         )
         save_manifest(manifest, out)
     summary = RunSummary(run=run_id)
     paths = [str(p) for p in iter_inputs(inputs)]
     skip = manifest.episode_ids()
+    seen = set(skip)  # the workers only know `skip`; copies within this run are caught here
     with open_session(base_path, run=run_id) as session:
+        _remove_leftovers(out, manifest)
         run = _Run(out, manifest, config, run_id, session, summary)
         pipe = config.pipeline
         results = ordered_map(
@@ -254,6 +306,10 @@ def annotate(
             for prepared in results:
                 summary.duplicates += prepared.known
                 for episode in prepared.episodes:
+                    if episode.episode_id in seen:  # a copy of an input earlier in this run
+                        summary.duplicates += 1
+                        continue
+                    seen.add(episode.episode_id)
                     assigned = run.add(episode)
                     if preview is not None:
                         write_preview(episode, assigned, preview)
@@ -270,8 +326,8 @@ def annotate(
         manifest.runs[-1]["finished"] = _now()
         manifest.runs[-1]["skipped"] = summary.skipped
         manifest.runs[-1]["skillbase_version"] = session.base.version
-        if base_path != out / SKILLBASE_COPY:
-            save(session.base, out / SKILLBASE_COPY)
+        # Also when nothing was committed: a shared base may have grown since the last copy.
+        run.write_copy(session.base)
         save_manifest(manifest, out)
     summary.seconds = time.perf_counter() - started
     return summary

@@ -273,7 +273,9 @@ def _motion_boundaries(events: list[Event], busy: np.ndarray, radius: int) -> li
     return kept
 
 
-def _merge(candidates: dict[int, str], length: int, min_segment: int) -> list[tuple[int, str]]:
+def _merge(
+    candidates: dict[int, Boundary], length: int, min_segment: int
+) -> list[tuple[int, Boundary]]:
     """Sorted (frame, kind) boundaries once no segment is shorter than `min_segment` frames.
 
     The shortest sliver goes first; of its two boundaries the motion one goes before a gripper
@@ -303,13 +305,14 @@ def segment(demo: Demo, config: SegmentConfig | None = None) -> SegmentResult:
     busy = np.zeros(length + 1, dtype=bool)  # frames where the fingers are moving
     for frame, settled in gripper_events:
         busy[frame : settled + 1] = True
-    candidates = dict.fromkeys(_motion_boundaries(events, busy, config.turn_frames), "motion")
+    motion = _motion_boundaries(events, busy, config.turn_frames)
+    candidates: dict[int, Boundary] = dict.fromkeys(motion, "motion")
     candidates.update({f: "gripper" for f, _ in gripper_events})  # Rule 1 wins a shared frame
     bounds = _merge(candidates, length, config.min_segment)
     edges = [*(f for f, _ in bounds), length]
-    kinds = ["start", *(k for _, k in bounds)]
+    kinds: list[Boundary] = ["start", *(k for _, k in bounds)]
     segments = tuple(
-        Segment(i, start, end, kind)  # type: ignore[arg-type]
+        Segment(i, start, end, kind)
         for i, (start, end, kind) in enumerate(zip([0, *edges[:-1]], edges, kinds, strict=True))
     )
     speed.setflags(write=False)

@@ -50,15 +50,15 @@ class SegmentConfig:
     # --- Rule 2: end-effector motion trend ---------------------------------------------------
     # Centred moving average (frames, odd) over the forward-difference velocity: removes
     # per-step noise (the experts add ~5 mm per step, teleoperation jitters); 5 frames already
-    # blur the experts' 3-frame last phases (lift recall 0.87 -> 0.73).
+    # blur the experts' 3-frame last phases (lift recall 0.87 -> 0.73, seed 0).
     smooth_frames: int = 3
     # Rule 2 reads the end effector's twist: its linear velocity and this length (m) times its
     # angular velocity, i.e. the motion of a point this far from the wrist (~ the fingertips).
-    # A hand that stops translating to finish a turn has not stopped (door precision 0.58 with
-    # 0, translation only; 0.94 with 0.1).
+    # A hand that stops translating to finish a turn has not stopped (door precision, seeds 0 /
+    # 1: 0.60 / 0.68 with 0, translation only; 0.94 / 0.94 with 0.1).
     rotation_radius: float = 0.1
     # Smoothed speed (m/s) above which the arm moves and under which it has stopped; in between
-    # the previous state is kept. The experts move at 0.1-0.45 m/s and drift at 0.01-0.04 m/s
+    # the previous state is kept. The experts move at 0.1-0.5 m/s and drift at 0.01-0.04 m/s
     # while they hold still (their action noise); teleoperation moves at 0.04-0.15 m/s.
     moving_above: float = 0.06
     stopped_below: float = 0.03
@@ -66,23 +66,23 @@ class SegmentConfig:
     # demo, which the experts end on success, often 3 frames into the last phase).
     motion_debounce: int = 3
     # Direction change: the angle (degrees) between the mean twist of the `turn_frames` frames
-    # before and after a frame, both moving, over which the trend changes (45 cost door
-    # precision 0.94 -> 0.68, 75 pick-place recall 0.91 -> 0.77). Rule 2 events closer than
-    # `turn_frames` mark one change and give one boundary.
+    # before and after a frame, both moving, over which the trend changes (45: door precision
+    # 0.94 -> 0.68; 75: pick-place recall 0.86 -> 0.70). Rule 2 events closer than
+    # `turn_frames` mark one change and give one boundary (3 or 5: door precision 0.83, 0.75).
     turn_degrees: float = 60.0
     turn_frames: int = 4
     # Near-stop: a local minimum of the smoothed speed under `dip_ratio` times the lower of the
     # peaks within `dip_frames` frames on either side (slow down, then speed up again) is a
     # boundary even when the arm never stops fully. The door expert's unlabelled slow-down
-    # while it turns dips to ~0.58, lift's labelled hover via-point only to 0.7-0.9: no ratio
-    # takes one and not the other (docs/SEGMENTATION.md); 0.5 keeps the door precise.
+    # while it turns dips to 0.56-0.79; lift's labelled hover via-point to 0.37-0.92 (10
+    # demos): 0.5 takes none of the first and the clearest of the second (docs/SEGMENTATION.md).
     dip_ratio: float = 0.5
     dip_frames: int = 10
 
     # --- merging ---------------------------------------------------------------------------
     # Segments shorter than this (frames) are merged into a neighbour, removing their motion
     # boundary before a gripper boundary. The experts' last phase often lasts 3 frames (they
-    # stop on success): 4 drops lift recall to 0.53.
+    # stop on success): 4 drops lift recall to 0.53 (seed 1).
     min_segment: int = 3
 
     def __post_init__(self) -> None:

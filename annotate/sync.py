@@ -41,8 +41,11 @@ def clean_stamps(name: str, times: np.ndarray) -> tuple[np.ndarray, list[str]]:
     warnings: list[str] = []
     times = np.asarray(times, dtype=np.float64)
     order = np.arange(times.shape[0])
-    if times.shape[0] > 1 and np.any(np.diff(times) < 0):
-        warnings.append(f"{name}: {int(np.sum(np.diff(times) < 0))} out-of-order stamps, sorted")
+    steps = np.diff(times)
+    if not (steps <= 0).any():  # strictly increasing (the usual stream): nothing to fix
+        return order, warnings
+    if np.any(steps < 0):
+        warnings.append(f"{name}: {int(np.sum(steps < 0))} out-of-order stamps, sorted")
         order = np.argsort(times, kind="stable")
     sorted_times = times[order]
     if sorted_times.shape[0] > 1:

@@ -44,9 +44,9 @@ HUMAN = Path(__file__).resolve().parents[1] / "tests" / "data" / "robosuite-huma
 
 # Phase starts that the robot state does not show, measured (docs/SEGMENTATION.md).
 UNSEEN = {
-    # The lift expert passes its hover point without stopping: the path bends by 10-47 degrees
-    # and the speed dips only to 0.7-0.9 of its neighbours, less than the door expert's
-    # unlabelled slow-down (0.58) inside one phase.
+    # The lift expert passes its hover point without stopping: over seeds 0 and 1 the path
+    # bends by 10-70 degrees and the speed dips to 0.37-0.92 of its neighbours (7 of 10 demos
+    # above 0.56, the door expert's deepest unlabelled slow-down inside one phase).
     ("lift", "descend"),
 }
 

@@ -1,7 +1,8 @@
 """The MCAP reader: ROS 2 (CDR) and JSON/Foxglove channels -> one canonical `Demo` per file.
 
-A file is one episode. Topics are listed from the summary section (statistics for counts,
-message indexes for time spans) without decoding, then only the role topics are decoded:
+A file is one episode. Topics are listed from the summary section (statistics for counts;
+`inspect` takes time spans from the message indexes) without decoding; then one pass over the
+chunks settles the roles on the first JointState message and decodes only the role topics:
 `cdr` channels through mcap_ros2, `json` channels with `json.loads` (Foxglove schemas and
 generic JSON poses). With `ReadOptions.salvage` a truncated file is read record by record up to
 the first damaged one, and the report says how much was kept.
@@ -178,8 +179,8 @@ def _linear(handle: IO[bytes], path: Path, salvage: bool, keep: bool) -> _Listin
             f"salvaged {sum(counts.values())} messages in {chunks} complete chunks "
             f"(the first {good} of {path.stat().st_size} bytes) of a damaged MCAP: {reason}"
         )
-        return _Listing(schemas, channels, counts, spans, None, kept, (warning,))
-    return _Listing(schemas, channels, counts, spans, None, kept if keep else None)
+        return _Listing(schemas, channels, counts, spans, messages=kept, warnings=(warning,))
+    return _Listing(schemas, channels, counts, spans, messages=kept if keep else None)
 
 
 def _indexed(handle: IO[bytes], path: Path) -> _Listing | None:

@@ -1,10 +1,11 @@
 """The ROS bag readers: ROS 1 `.bag` files and ROS 2 bag folders (sqlite3 or mcap storage).
 
-A bag (file or folder, split bags included) is one episode. Topics are listed with the raw
-rosbags readers, which need no message types, so `inspect` works on any valid bag; messages are
+A bag (file or folder, split bags included) is one episode. `inspect` lists topics with the raw
+rosbags readers, which need no message types, so it works on any valid bag; messages are
 decoded through `rosbags.highlevel.AnyReader`, with the `ReadOptions.typestore` for bags that
-carry no message definitions. A rosbag2 storage that yields fewer messages than its
-metadata.yaml promises was cut short and is refused.
+carry no message definitions. `episodes` opens the bag once, with AnyReader, and reads it in one
+pass (the raw listing only explains a bag that does not open). A rosbag2 storage that yields
+fewer messages than its metadata.yaml promises was cut short and is refused.
 """
 
 from __future__ import annotations
@@ -120,8 +121,12 @@ def _raw_reader(path: Path, fmt: BagFormat) -> rosbag1.Reader | rosbag2.Reader:
 
 def _bag_info(bag: Path) -> dict[str, Any]:
     """metadata.yaml's `rosbag2_bagfile_information` (errors are the caller's to translate)."""
-    # libyaml's loader where PyYAML has it: the pure-Python one takes milliseconds per bag.
-    info = yaml.load((bag / METADATA).read_text(encoding="utf-8"), Loader=_YAML_LOADER)
+    text = (bag / METADATA).read_text(encoding="utf-8")
+    try:
+        # libyaml's loader where PyYAML has it: the pure-Python one takes milliseconds per bag.
+        info = yaml.load(text, Loader=_YAML_LOADER)
+    except yaml.YAMLError:
+        info = yaml.safe_load(text)  # as before: its error message (libyaml words it otherwise)
     info = info["rosbag2_bagfile_information"]
     if not isinstance(info, dict):
         raise ValueError(f"{METADATA} holds no rosbag2_bagfile_information mapping")

@@ -1,7 +1,7 @@
 """NutAssembly (round / square): grasp the nut by its handle, carry it over its peg, insert.
 
-The pegs stand near the edge of the Panda's reach: with the handle pointing ahead of the nut the
-hand cannot get the nut over the peg, so such a nut is turned in the hand while it is carried.
+The pegs stand at the edge of the Panda's reach, so a nut whose handle points ahead of it (where
+the hand could not follow) is turned in the hand while it is carried.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ RELEASE_Z = 0.89  # m, nut height at release: well below the peg top, so it slid
 INSERT_STEP = 0.6  # position command cap while inserting (x 0.05 m)
 RELEASE_STEPS = 8  # control steps to open the fingers
 RETREAT = 0.1  # m to rise after releasing
-ROT_TOL = 0.1  # rotation command (action units, x 0.5 rad) accepted as aligned
+TURN_TOL = 0.05  # rad, gripper orientation error accepted before descending
 HAND_SPEED = 0.012  # m per step the hand moves at a full position command
 TURN_MAX = 0.5  # rotation command cap: turning faster swings the hand up to 12 cm off its path
 TURN_SPEED = 0.048  # rad per step the hand turns at TURN_MAX
@@ -47,10 +47,7 @@ ALIGN_TOL = 0.004  # m, nut-centre-to-peg xy error accepted before inserting
 ALIGN_GAIN = 0.2  # per step, integral action on that error: a stretched arm falls short
 FORWARD_ARC = 1.45  # rad, a handle heading within this of +x puts the peg out of the hand's reach
 SIDEWAYS = 1.0  # rad of extra turning worth avoiding a square nut's sideways handle
-WRIST_LIMIT = 2.5  # rad, |joint 7| kept inside the Panda's 2.90 rad limit
-
-# The peg each nut goes on (robosuite's peg1 is square, peg2 round).
-PEGS = {"SquareNut": "peg1", "RoundNut": "peg2"}
+WRIST_LIMIT = 2.2  # rad, |joint 7| planned inside its 2.90 rad limit: the estimate is rough
 
 
 def _turn(eef_quat: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -58,11 +55,8 @@ def _turn(eef_quat: np.ndarray, target: np.ndarray) -> np.ndarray:
 
 
 def _paced(eef: np.ndarray, vel: np.ndarray, target: np.ndarray, turn: float) -> np.ndarray:
-    """Damped position command, slowed to arrive with a `turn` (rad) still to make.
-
-    Damping: the arm lags its commands and would overshoot, then creep back. Pacing: a hand that
-    arrived first would wait, still, inside its phase, where a segmenter would see a stop.
-    """
+    """Position command damped (the lagging arm would overshoot, then creep back) and slowed to
+    end with a `turn` (rad): a hand that arrived first would wait, still, inside its phase."""
     steps = max(abs(turn) / TURN_SPEED, 1.0)
     pace = np.clip(np.linalg.norm(target - eef) / HAND_SPEED / steps, 0.15, 1.0)
     return np.clip(servo(eef, target, max_step=pace) - DAMPING * vel / POS_SCALE, -1.0, 1.0)
@@ -79,17 +73,16 @@ class NutAssemblyExpert(ScriptedExpert):
 
     def plan(self, env: SimEnv, obs: Observation) -> None:
         sim = env.raw.sim
-        self.peg = np.array(sim.data.body_xpos[sim.model.body_name2id(PEGS[self.nut])])
+        peg = "peg1" if self.nut == "SquareNut" else "peg2"  # robosuite's square and round pegs
+        self.peg = np.array(sim.data.body_xpos[sim.model.body_name2id(peg)])
         self.handle_site = sim.model.site_name2id(f"{self.nut}_handle_site")
+        self.last_eef = obs.eef_pos
         self._plan_grasp(env, obs)
 
     def _plan_grasp(self, env: SimEnv, obs: Observation) -> None:
-        """Choose the gripper's yaw turn before the grasp and the nut's yaw turn while carried.
-
-        The fingers close along the gripper's y axis, so the grasp yaw is the nut's, mod pi. The
-        round nut only needs its handle out of the forward arc; the square one must also end square
-        to its peg (mod 90 deg). The smallest total turn that keeps the wrist in range wins.
-        """
+        """Gripper yaw turn before the grasp and nut yaw turn while carried: the smallest in total
+        that keeps the wrist in range. The fingers close along the gripper's y axis, so the grasp
+        yaw is the nut's, mod pi; the square nut must also end square to its peg (mod 90 deg)."""
         nut_yaw = _wrap(yaw_of(env.object_quat(self.nut)))
         if self.nut == "RoundNut":
             ends = (min(nut_yaw, -FORWARD_ARC), max(nut_yaw, FORWARD_ARC))
@@ -136,53 +129,50 @@ class NutAssemblyExpert(ScriptedExpert):
         if m.phase in ("lift", "carry", "insert") and obs.gripper < MISSED:
             m.go("approach")  # the nut slipped out: open and grasp it again from where it lies
             self._plan_grasp(env, obs)
-        vel, self.last_eef = eef - getattr(self, "last_eef", eef), eef  # m per step
+        vel, self.last_eef = eef - self.last_eef, eef  # m per step
         moved = np.linalg.norm(vel)
+        to_grasp = _turn(obs.eef_quat, self.grasp_rot)
         if m.phase == "approach":
             target = self._grasp_point(env) + [0.0, 0.0, HOVER]
-            rot = _turn(obs.eef_quat, self.grasp_rot)
-            # Loose in xy: the creep onto a tight target would be a stop; the descent centres it.
+            hand = quat_to_matrix(obs.eef_quat)
+            turn = float(np.linalg.norm(matrix_to_axis_angle(self.grasp_rot @ hand.T)))
+            # Loose (creeping onto a tight target is a stop) but settled (a moving hand drifts on).
             near = np.linalg.norm((target - eef)[:2]) < 0.012 and abs(target[2] - eef[2]) < 0.02
-            # Settled too: a hand still moving drifts on while it descends.
-            if near and moved < SETTLED and np.linalg.norm(rot) < ROT_TOL:
+            if near and moved < SETTLED and turn < TURN_TOL:
                 m.go("descend")
-            turn = matrix_to_axis_angle(self.grasp_rot @ quat_to_matrix(obs.eef_quat).T)
-            return _paced(eef, vel, target, float(np.linalg.norm(turn))), OPEN, rot
+            return _paced(eef, vel, target, turn), OPEN, to_grasp
         if m.phase == "descend":
             target = self._grasp_point(env)
             low = eef[2] - target[2]
             if low < 0.004 or (m.steps > 3 and moved < STALLED and low < 0.015):
                 m.go("grasp")
-            # Aim below the handle: near the table the arm settles ~1 cm short of its target, and
-            # a shallow pinch lets the nut slip out.
-            down = servo(eef, target - [0.0, 0.0, UNDERSHOOT])
-            return down, OPEN, _turn(obs.eef_quat, self.grasp_rot)
+            # Aim low: near the table the arm stops ~1 cm short, and a shallow pinch slips.
+            return servo(eef, target - [0.0, 0.0, UNDERSHOOT]), OPEN, to_grasp
         if m.phase == "grasp":
             if m.steps >= GRASP_STEPS:
                 m.go("lift")
                 self.hold_rot = quat_to_matrix(obs.eef_quat)
                 self.nut_yaw = self.last_nut_yaw = yaw_of(env.object_quat(self.nut))
                 self.nut_target = self.nut_yaw + self.nut_turn
-                self.bias = np.zeros(3)
+                self.bias = np.zeros(2)
                 # A fixed target: one that followed the hand would let it drift sideways.
                 self.lift_target = eef + [0.0, 0.0, CARRY_Z - env.object_pos(self.nut)[2]]
-            return np.zeros(3), CLOSE, _turn(obs.eef_quat, self.grasp_rot)
+            return np.zeros(3), CLOSE, to_grasp
         nut = env.object_pos(self.nut)
         if m.phase == "lift":
             if abs(self.lift_target[2] - eef[2]) < 0.015:
                 m.go("carry")
             return servo(eef, self.lift_target), CLOSE, _turn(obs.eef_quat, self.hold_rot)
         rot = self._carry_rot(env, obs)
-        # Head for where the hand will hold the nut over the peg once it is turned, not for
-        # where it holds it now: keeping the nut over the peg while it turns would swing the
-        # hand round the peg, through the far side that it cannot reach.
+        # Head for where the hand holds the nut over the peg once it is turned: holding it over
+        # the peg while it turns would swing the hand round the peg, through the unreachable side.
         remaining = self.nut_target - self.nut_yaw
         grip = rotate_z(np.eye(3), remaining) @ (eef - nut)
-        error = np.array([self.peg[0] - nut[0], self.peg[1] - nut[1], 0.0])
+        error = (self.peg - nut)[:2]
         turned = abs(remaining) < YAW_TOL
         if turned and np.linalg.norm(error) < 0.02:
             self.bias = np.clip(self.bias + ALIGN_GAIN * error, -0.02, 0.02)
-        over_peg = np.array([*(self.peg[:2] + grip[:2]), eef[2]]) + self.bias
+        over_peg = np.array([*(self.peg[:2] + grip[:2] + self.bias), eef[2]])
         if m.phase == "carry":
             if np.linalg.norm(error) < ALIGN_TOL and turned:
                 m.go("insert")
@@ -190,8 +180,7 @@ class NutAssemblyExpert(ScriptedExpert):
         if m.phase == "insert":
             if nut[2] < RELEASE_Z:
                 m.go("release")
-            # Aim below the release height, so that the hand does not slow before it; slowly, so
-            # that the nut stays centred on the peg instead of catching on it.
+            # Aim past the release height so as not to slow down; slowly, so as not to catch.
             target = over_peg + [0.0, 0.0, RELEASE_Z - nut[2] - 0.03]
             return servo(eef, target, max_step=INSERT_STEP), CLOSE, rot
         # A zero rotation command holds the current orientation: the nut's turn is kept.

@@ -27,7 +27,8 @@ RATE = 20.0  # Hz, the control rate of every demo here
 
 
 def _bench() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("bench_segmentation", ROOT / "bench" / "bench_segmentation.py")
+    path = ROOT / "bench" / "bench_segmentation.py"
+    spec = importlib.util.spec_from_file_location("bench_segmentation", path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -45,7 +46,9 @@ def make_demo(
     pos = np.zeros((t, 3))
     pos[1:] = np.cumsum(velocity[:-1] / RATE, axis=0)
     quat = np.tile([0.0, 0.0, 0.0, 1.0], (t, 1))
-    actions = velocity / 0.5 if command is None else np.hstack([velocity / 0.5, np.zeros((t, 3)), command[:, None]])
+    actions = np.hstack([velocity / 0.5, np.zeros((t, 3))])  # OSC-like deltas, no rotation
+    if command is not None:
+        actions = np.hstack([actions, command[:, None]])
     return Demo(
         episode_id="synthetic",
         task="synthetic",
@@ -64,7 +67,15 @@ def make_demo(
 # The clean pick: approach, stop, close, lift, carry, lower, stop, open, rest (frames).
 PICK_LENGTH = 92
 CLOSE_AT, OPEN_AT = 25, 82
-PICK_EXPECTED = [(20, "motion"), (25, "gripper"), (31, "motion"), (45, "motion"), (65, "motion"), (77, "motion"), (82, "gripper")]
+PICK_EXPECTED = [
+    (20, "motion"),  # the arm stops over the cube
+    (25, "gripper"),  # close
+    (31, "motion"),  # lift starts
+    (45, "motion"),  # carry: turns 90 degrees
+    (65, "motion"),  # lower: turns again
+    (77, "motion"),  # stops
+    (82, "gripper"),  # open
+]
 
 
 def clean_pick(opening_noise: float = 0.0, with_command: bool = True, seed: int = 0) -> Demo:
@@ -78,7 +89,8 @@ def clean_pick(opening_noise: float = 0.0, with_command: bool = True, seed: int 
     opening[CLOSE_AT + 6 : OPEN_AT + 1] = 0.5
     opening[OPEN_AT + 1 : OPEN_AT + 6] = np.linspace(0.6, 1.0, 5)
     opening += np.random.default_rng(seed).normal(0.0, opening_noise, PICK_LENGTH)
-    command = np.where((np.arange(PICK_LENGTH) >= CLOSE_AT) & (np.arange(PICK_LENGTH) < OPEN_AT), 1.0, -1.0)
+    frames = np.arange(PICK_LENGTH)
+    command = np.where((frames >= CLOSE_AT) & (frames < OPEN_AT), 1.0, -1.0)
     return make_demo(velocity, opening, command if with_command else None)
 
 
@@ -86,7 +98,9 @@ def starts(result: SegmentResult) -> list[tuple[int, str]]:
     return [(s.start, s.boundary) for s in result.segments[1:]]
 
 
-def assert_near(found: list[tuple[int, str]], expected: list[tuple[int, str]], tol: int = 2) -> None:
+def assert_near(
+    found: list[tuple[int, str]], expected: list[tuple[int, str]], tol: int = 2
+) -> None:
     assert len(found) == len(expected), (found, expected)
     for (frame, kind), (want, want_kind) in zip(found, expected, strict=True):
         assert abs(frame - want) <= tol and kind == want_kind, (found, expected)
@@ -154,11 +168,10 @@ def test_a_sliver_is_merged_keeping_the_gripper_boundary() -> None:
     result = segment(make_demo(velocity, opening, command))
     assert_valid(result, 60)
     assert_near(starts(result), [(22, "gripper"), (40, "motion")], tol=1)
-    # A larger minimum merges more, and still keeps both gripper boundaries of the pick.
-    coarse = segment(clean_pick(), SegmentConfig(min_segment=12))
+    # A larger minimum merges the pick's short stops and keeps its gripper boundaries.
+    coarse = segment(clean_pick(), SegmentConfig(min_segment=8))
     assert_valid(coarse, PICK_LENGTH)
-    assert {f for f, k in starts(coarse) if k == "gripper"} == {CLOSE_AT, OPEN_AT}
-    assert len(coarse.segments) < len(segment(clean_pick()).segments)
+    assert_near(starts(coarse), [(25, "gripper"), (45, "motion"), (65, "motion"), (82, "gripper")])
 
 
 def test_a_static_demo_is_one_segment() -> None:

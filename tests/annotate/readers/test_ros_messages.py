@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+from collections.abc import Iterator
 from typing import Any
 
 import cv2
@@ -24,7 +25,14 @@ from annotate.readers.ros_messages import (
     to_pose,
     to_vector,
 )
-from annotate.readers.ros_roles import TopicInfo, assign_roles, camera_name
+from annotate.readers.ros_roles import (
+    TopicInfo,
+    assign_roles,
+    camera_name,
+    candidate_topics,
+    read_topics,
+    settle_roles,
+)
 from annotate.topic_map import TopicMap, parse_topic_map
 
 RNG = np.random.default_rng(0)
@@ -166,6 +174,41 @@ def test_autodetection_prefers_meaningful_names_and_skips_ambiguity() -> None:
     assert (
         mapped.action is None and mapped.instruction == "/log" and mapped.missing() == ("action",)
     )
+
+
+@pytest.mark.parametrize("names", [("j1", "left_finger"), ("j1",), ("left_finger",)])
+def test_one_pass_settles_the_roles_on_the_first_joint_state(names: tuple[str, ...]) -> None:
+    listing = [
+        TopicInfo("/front/image_raw", "sensor_msgs/msg/Image", 2),
+        TopicInfo("/arm/eef_pose", "geometry_msgs/msg/PoseStamped", 2),
+        TopicInfo("/joint_states", "sensor_msgs/msg/JointState", 2),
+        TopicInfo("/gripper/command", "std_msgs/msg/Float64MultiArray", 2),
+        TopicInfo("/arm/command", "std_msgs/msg/Float64MultiArray", 2),
+        TopicInfo("/cloud", "sensor_msgs/msg/PointCloud2", 2),
+    ]
+    # Whatever the names turn out to be, the candidates hold every topic the roles read.
+    expected = assign_roles(listing, TopicMap(), {"/joint_states": names})
+    candidates = candidate_topics(listing, TopicMap())
+    assert read_topics(expected) <= candidates and "/cloud" not in candidates
+    order = ["/front/image_raw", "/arm/eef_pose", "/joint_states", "/gripper/command"]
+    order += ["/arm/command", "/front/image_raw", "/joint_states", "/arm/eef_pose"]
+    pairs = [(topic, (topic, i)) for i, topic in enumerate(order)]
+    consumed: list[str] = []
+    seen: dict[str, Any] = {}
+
+    def stream() -> Iterator[tuple[str, tuple[str, int]]]:
+        for topic, message in pairs:
+            consumed.append(topic)
+            yield topic, message
+
+    def names_of(first: dict[str, Any]) -> dict[str, tuple[str, ...]]:
+        seen.update(first)
+        return {"/joint_states": names}
+
+    roles, rest = settle_roles(listing, TopicMap(), stream(), names_of)
+    assert roles == expected and seen == {"/joint_states": ("/joint_states", 2)}
+    assert len(consumed) == 3  # read up to the first JointState message, no further
+    assert list(rest) == [pair for pair in pairs if pair[0] in read_topics(roles)]
 
 
 def test_a_task_named_string_topic_is_the_task_not_the_instruction() -> None:

@@ -1,0 +1,223 @@
+"""`sce-annotate` throughput against its floor, the speedup of workers, memory over many demos.
+
+(a) Annotation frames/s (stub grounder, one process) against the floor: the same frames read by
+    the same readers, JPEG-encoded and written as the same Parquet rows, with no segmentation,
+    grounding, skill base or manifest. Target ratio (floor time / annotation time) >= 0.8.
+(b) Speedup of --workers 2 over --workers 1 on enough inputs that the pool start-up is
+    amortised. Target >= 1.7; the machine may have 2 cores shared with other work, and the
+    grounding + writing in the main process is serial, so read the number with that in mind.
+(c) Peak memory (VmHWM) of a fresh process annotating N demos against 10 N demos. Target
+    <= 1.2x: memory is bounded by the flush window and the workers' window, not by the inputs.
+
+    .venv/bin/python bench/bench_annotate.py [--demos 3] [--image-size 84] [--runs 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from annotate.config import AnnotateConfig
+from annotate.pipeline import annotate
+from annotate.prepare import _jpeg
+from annotate.readers import get_reader
+from annotate.readers.detect import detect, iter_inputs
+from annotate.shards import EpisodeRows, Layout, part_path, schema, state_names, write_part
+from sim.recording import RecordConfig, record_demos
+
+RESULTS = Path(__file__).with_name("results.json")
+TASKS = ("lift", "stack")
+
+
+def record_set(root: Path, demos: int, image_size: int) -> Path:
+    """`demos` MCAP demos of each task (two cameras) under root/demos."""
+    out = root / "demos"
+    record_demos(RecordConfig(tasks=TASKS, demos_per_task=demos, fmt="mcap", out=out,
+                              image_size=image_size))
+    return out
+
+
+def copies(source: Path, folder: Path, times: int) -> Path:
+    """`times` copies of every MCAP demo under `source` (new names: new episode ids)."""
+    folder.mkdir(parents=True)
+    for c in range(times):
+        for path in sorted(source.rglob("*.mcap")):
+            shutil.copy(path, folder / f"{path.stem}-{c:02d}.mcap")
+    return folder
+
+
+def floor(inputs: Path, out: Path, config: AnnotateConfig) -> int:
+    """Read, JPEG-encode and write the frames of every demo as shard rows; returns frames.
+
+    The rows are those of the annotation with one segment and one skill per episode, buffered
+    per task and written with the same writer (zstd, a row group per episode, fsync).
+    """
+    pending: dict[str, list[EpisodeRows]] = {}
+    layout: Layout | None = None
+    frames = index = 0
+    quality = config.pipeline.jpeg_quality
+    for path in iter_inputs(inputs):
+        for demo in get_reader(detect(path)).episodes(path, config.read):
+            joints = demo.joints if demo.joints is not None else np.zeros((demo.length, 0))
+            state = np.concatenate([demo.eef_pos, demo.eef_quat, demo.gripper[:, None], joints],
+                                   axis=1).astype(np.float32)
+            cameras = sorted(demo.images)
+            layout = layout or Layout(state_names(joints.shape[1]), demo.actions.shape[1],
+                                      tuple(cameras))
+            pending.setdefault(demo.task, []).append(EpisodeRows(
+                episode_id=demo.episode_id, episode_index=index, task=demo.task, task_index=0,
+                instruction=demo.instruction, timestamps=demo.timestamps, state=state,
+                action=demo.actions.astype(np.float32),
+                images={c: [_jpeg(f, quality) for f in demo.images[c]] for c in cameras},
+                segments=((0, demo.length, "start"),), skills=((0, "skill"),),
+            ))
+            frames += demo.length
+            index += 1
+    assert layout is not None
+    for task, rows in pending.items():
+        write_part(part_path(out, task, 0), rows, schema(layout))
+    return frames
+
+
+def best_of(runs: int, work: Callable[[Path], int], scratch: Path) -> tuple[float, int]:
+    """Fastest wall time of `runs` calls of work(fresh folder) and the frames it returned."""
+    best, frames = float("inf"), 0
+    for i in range(runs):
+        out = scratch / f"out-{time.monotonic_ns()}-{i}"
+        start = time.perf_counter()
+        frames = work(out)
+        best = min(best, time.perf_counter() - start)
+        shutil.rmtree(out)
+    return best, frames
+
+
+def annotation(inputs: Path, config: AnnotateConfig) -> Callable[[Path], int]:
+    def work(out: Path) -> int:
+        return annotate(inputs, out, config, progress=False).frames
+
+    return work
+
+
+def throughput(inputs: Path, scratch: Path, runs: int) -> dict[str, float]:
+    config = AnnotateConfig()
+    annotate_s, frames = best_of(runs, annotation(inputs, config), scratch)
+    floor_s, floor_frames = best_of(runs, lambda out: floor(inputs, out, config), scratch)
+    assert frames == floor_frames, (frames, floor_frames)
+    ratio = floor_s / annotate_s
+    print(f"(a) annotate {frames / annotate_s:8.1f} frames/s  floor {frames / floor_s:8.1f} "
+          f"frames/s  ratio {ratio:.3f} (target >= 0.8)")
+    return {"frames": frames, "annotate_frames_per_s": round(frames / annotate_s, 1),
+            "floor_frames_per_s": round(frames / floor_s, 1), "ratio": round(ratio, 3)}
+
+
+def _spin(seconds: float) -> int:
+    """Busy work for about `seconds` of one core."""
+    end, n = time.process_time() + seconds, 0
+    while time.process_time() < end:
+        n += 1
+    return n
+
+
+def available_parallelism(seconds: float = 0.5) -> float:
+    """Work done by 2 busy processes over the work of 1 in the same wall time, right now.
+
+    2.0 on two idle cores; less when other processes hold the CPUs: the ceiling of (b).
+    """
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        list(pool.map(_spin, [0.05, 0.05]))  # start both workers first
+        start = time.perf_counter()
+        list(pool.map(_spin, [seconds]))
+        one = time.perf_counter() - start
+        start = time.perf_counter()
+        list(pool.map(_spin, [seconds, seconds]))
+        two = time.perf_counter() - start
+    return 2 * one / two
+
+
+def speedup(inputs: Path, scratch: Path, runs: int) -> dict[str, float]:
+    ceiling = available_parallelism()
+    base = AnnotateConfig()
+    times = {}
+    for workers in (1, 2):
+        config = replace(base, pipeline=replace(base.pipeline, workers=workers))
+        times[workers], frames = best_of(runs, annotation(inputs, config), scratch)
+    ratio = times[1] / times[2]
+    ceiling = min(ceiling, available_parallelism())  # before and after: the worse one
+    inputs_n = len(list(iter_inputs(inputs)))
+    print(f"(b) {inputs_n} inputs, {frames} frames: workers 1 {times[1]:.2f} s, workers 2 "
+          f"{times[2]:.2f} s, speedup {ratio:.3f} (target >= 1.7; {os.cpu_count()} cores, "
+          f"2 busy processes got {ceiling:.2f}x the work of 1 meanwhile)")
+    return {"inputs": inputs_n, "frames": frames, "seconds_workers_1": round(times[1], 3),
+            "seconds_workers_2": round(times[2], 3), "speedup": round(ratio, 3),
+            "cpu_count": os.cpu_count() or 0, "available_parallelism": round(ceiling, 3)}
+
+
+def peak_rss_mb(inputs: Path, out: Path) -> float:
+    """Peak resident memory (MB) of a fresh process that annotates `inputs` into `out`."""
+    # VmHWM, not ru_maxrss: Linux carries ru_maxrss across exec from this (large) parent.
+    code = (
+        "import sys\n"
+        "from pathlib import Path\n"
+        "from annotate.config import AnnotateConfig\n"
+        "from annotate.pipeline import annotate\n"
+        "annotate(Path(sys.argv[1]), Path(sys.argv[2]), AnnotateConfig(), progress=False)\n"
+        "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
+        "print(int(hwm.split()[1]) / 1024)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code, str(inputs), str(out)],
+                          capture_output=True, text=True, check=True)
+    return float(done.stdout.strip().splitlines()[-1])
+
+
+def memory(demos: Path, scratch: Path) -> dict[str, float]:
+    small = copies(demos, scratch / "mem-small", 1)
+    large = copies(demos, scratch / "mem-large", 10)
+    small_n, large_n = len(list(iter_inputs(small))), len(list(iter_inputs(large)))
+    small_mb = peak_rss_mb(small, scratch / "mem-small-out")
+    large_mb = peak_rss_mb(large, scratch / "mem-large-out")
+    ratio = large_mb / small_mb
+    print(f"(c) memory {small_n} demos {small_mb:.0f} MB, {large_n} demos {large_mb:.0f} MB, "
+          f"ratio {ratio:.3f} (target <= 1.2)")
+    return {"demos_small": small_n, "demos_large": large_n,
+            "peak_rss_mb_small": round(small_mb, 1), "peak_rss_mb_large": round(large_mb, 1),
+            "ratio": round(ratio, 3)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--demos", type=int, default=3, help="recorded demos per task")
+    parser.add_argument("--image-size", type=int, default=84)
+    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--speedup-copies", type=int, default=24,
+                        help="copies of the recorded demos for (b)")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        demos = record_set(root, args.demos, args.image_size)
+        measured = {
+            "throughput": throughput(demos, root, args.runs),
+            "workers": speedup(copies(demos, root / "many", args.speedup_copies), root,
+                               args.runs),
+            "memory": memory(demos, root),
+            "image_size": args.image_size,
+            "demos_per_task": args.demos,
+        }
+    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+    results["annotate"] = measured
+    RESULTS.write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
+
+
+if __name__ == "__main__":
+    main()
