@@ -9,6 +9,7 @@ point loses at most the episodes since the last flush, and `--resume` redoes exa
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -30,7 +31,7 @@ from annotate.prepare import PreparedEpisode, prepare_input
 from annotate.preview import write_preview
 from annotate.readers.detect import iter_inputs
 from annotate.shards import DATA_DIR, EpisodeRows, Layout, part_path, schema, write_part
-from skillbase import SkillBase, dumps, open_session, save, utc_now
+from skillbase import LockTimeoutError, SkillBase, dumps, locked, open_session, save, utc_now
 
 SKILLBASE_COPY = "skillbase.json"
 
@@ -122,6 +123,15 @@ class _Run:
         self.grounder = get_grounder(config.grounding.grounder, config.grounding)
         self.pending: dict[str, list[EpisodeRows]] = {}
         self.entries: list[dict[str, Any]] = []
+        # Skills this run added in skill base versions the manifest never recorded (a kill
+        # between the skill base commit and the manifest): the episodes that added them are
+        # redone, and until they are the grounder must not see them, or a resumed run would
+        # ask a model other questions than the uninterrupted run (other answers, cache misses).
+        committed = int(manifest.skillbase.get("version", 0))
+        self.hidden = {
+            skill_id for entry in session.base.history
+            if entry.run == run_id and entry.version > committed for skill_id in entry.added
+        }
 
     def layout_for(self, episode: PreparedEpisode) -> Layout:
         layout = Layout(episode.state_names, int(episode.action.shape[1]), tuple(episode.images))
@@ -140,16 +150,18 @@ class _Run:
         Returns the (skill id, skill name) of each segment.
         """
         self.layout_for(episode)
-        known = [KnownSkill(s.id, s.name, s.description) for s in self.session.skills]
-        candidates = ground_all(self.grounder, episode.views, known)
+        known = {s.id: KnownSkill(s.id, s.name, s.description) for s in self.session.skills
+                 if s.id not in self.hidden}
+        candidates = ground_all(self.grounder, episode.views, list(known.values()))
         assigned: list[tuple[int, str]] = []
         for candidate in candidates:
             name, description = candidate.name, candidate.description
-            if candidate.existing_id is not None and 0 <= candidate.existing_id < len(known):
+            if candidate.existing_id in known:
                 name = known[candidate.existing_id].name  # counted against the named skill
             assignment = self.session.match_or_add(
                 name, description, task=episode.task, episode=episode.episode_id
             )
+            self.hidden.discard(assignment.skill.id)
             if assignment.added:
                 self.summary.skills_added += 1
             else:
@@ -260,9 +272,29 @@ def annotate(
     skill_base: the versioned JSON skill base to grow (default: `out/skillbase.json`).
     resume: continue the interrupted last run (same output settings; what it committed is
     kept); with no interrupted run (killed before its first manifest write) a run starts.
+    One run at a time per shards folder: a second one fails at once (a file lock).
     """
-    started = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
+    with contextlib.ExitStack() as stack:
+        try:
+            # A run reads, changes and rewrites the manifest: two at once would lose parts.
+            stack.enter_context(locked(out / MANIFEST, timeout=0))
+        except LockTimeoutError as err:
+            raise AnnotateError(f"{out}: another sce-annotate run is writing it ({err})") from err
+        return _annotate(inputs, out, config, skill_base, resume, preview, progress, on_skip)
+
+
+def _annotate(
+    inputs: Path,
+    out: Path,
+    config: AnnotateConfig,
+    skill_base: Path | None,
+    resume: bool,
+    preview: Path | None,
+    progress: bool,
+    on_skip: Callable[[str], None] | None,
+) -> RunSummary:
+    started = time.perf_counter()
     manifest = load_manifest(out)
     interrupted = manifest.interrupted_run()
     if interrupted and not resume:

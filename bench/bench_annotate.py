@@ -9,7 +9,7 @@
 (c) Peak memory (VmHWM) of a fresh process annotating N demos against 10 N demos. Target
     <= 1.2x: memory is bounded by the flush window and the workers' window, not by the inputs.
 
-    .venv/bin/python bench/bench_annotate.py [--demos 3] [--image-size 84] [--runs 3]
+    .venv/bin/python bench/bench_annotate.py [--demos 3] [--copies 24] [--image-size 84] [--runs 3]
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -112,8 +113,12 @@ def annotation(inputs: Path, config: AnnotateConfig) -> Callable[[Path], int]:
 
 def throughput(inputs: Path, scratch: Path, runs: int) -> dict[str, float]:
     config = AnnotateConfig()
-    annotate_s, frames = best_of(runs, annotation(inputs, config), scratch)
-    floor_s, floor_frames = best_of(runs, lambda out: floor(inputs, out, config), scratch)
+    annotate_s = floor_s = float("inf")
+    for _ in range(runs):  # alternate, so that both see the same load from other processes
+        seconds, frames = best_of(1, annotation(inputs, config), scratch)
+        annotate_s = min(annotate_s, seconds)
+        seconds, floor_frames = best_of(1, lambda out: floor(inputs, out, config), scratch)
+        floor_s = min(floor_s, seconds)
     assert frames == floor_frames, (frames, floor_frames)
     ratio = floor_s / annotate_s
     print(f"(a) annotate {frames / annotate_s:8.1f} frames/s  floor {frames / floor_s:8.1f} "
@@ -155,13 +160,31 @@ def speedup(inputs: Path, scratch: Path, runs: int) -> dict[str, float]:
         times[workers], frames = best_of(runs, annotation(inputs, config), scratch)
     ratio = times[1] / times[2]
     ceiling = min(ceiling, available_parallelism())  # before and after: the worse one
+    # CPU seconds of one workers-2 run: the main process (grounding, writing) and the workers
+    # (reading, Phase 1, encoding). On two free cores it cannot take less than
+    # max(total / 2, main): the speedup that the CPU work allows, whatever else runs.
+    config = replace(base, pipeline=replace(base.pipeline, workers=2))
+    main_0, children_0 = resource.getrusage(resource.RUSAGE_SELF), \
+        resource.getrusage(resource.RUSAGE_CHILDREN)
+    best_of(1, annotation(inputs, config), scratch)
+    main_1, children_1 = resource.getrusage(resource.RUSAGE_SELF), \
+        resource.getrusage(resource.RUSAGE_CHILDREN)
+    main_cpu = (main_1.ru_utime + main_1.ru_stime) - (main_0.ru_utime + main_0.ru_stime)
+    workers_cpu = (children_1.ru_utime + children_1.ru_stime) - \
+        (children_0.ru_utime + children_0.ru_stime)
+    allowed = times[1] / max((main_cpu + workers_cpu) / 2, main_cpu)
     inputs_n = len(list(iter_inputs(inputs)))
     print(f"(b) {inputs_n} inputs, {frames} frames: workers 1 {times[1]:.2f} s, workers 2 "
           f"{times[2]:.2f} s, speedup {ratio:.3f} (target >= 1.7; {os.cpu_count()} cores, "
-          f"2 busy processes got {ceiling:.2f}x the work of 1 meanwhile)")
+          f"2 busy processes got {ceiling:.2f}x the work of 1 meanwhile; CPU work of a "
+          f"workers-2 run: main {main_cpu:.2f} s + workers {workers_cpu:.2f} s, which allows "
+          f"{allowed:.2f}x on two free cores)")
     return {"inputs": inputs_n, "frames": frames, "seconds_workers_1": round(times[1], 3),
             "seconds_workers_2": round(times[2], 3), "speedup": round(ratio, 3),
-            "cpu_count": os.cpu_count() or 0, "available_parallelism": round(ceiling, 3)}
+            "cpu_count": os.cpu_count() or 0, "available_parallelism": round(ceiling, 3),
+            "cpu_s_main_workers_2": round(main_cpu, 3),
+            "cpu_s_workers_workers_2": round(workers_cpu, 3),
+            "speedup_allowed_by_cpu_work": round(allowed, 3)}
 
 
 def peak_rss_mb(inputs: Path, out: Path) -> float:
@@ -200,16 +223,18 @@ def main() -> None:
     parser.add_argument("--demos", type=int, default=3, help="recorded demos per task")
     parser.add_argument("--image-size", type=int, default=84)
     parser.add_argument("--runs", type=int, default=3)
-    parser.add_argument("--speedup-copies", type=int, default=24,
-                        help="copies of the recorded demos for (b)")
+    parser.add_argument("--copies", type=int, default=24,
+                        help="copies of the recorded demos that (a) and (b) annotate")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         demos = record_set(root, args.demos, args.image_size)
+        # Copies under new names are new episodes: enough work to amortise the fixed costs of
+        # a run (the pool's start-up, the first Parquet write, the commits).
+        many = copies(demos, root / "many", args.copies)
         measured = {
-            "throughput": throughput(demos, root, args.runs),
-            "workers": speedup(copies(demos, root / "many", args.speedup_copies), root,
-                               args.runs),
+            "throughput": throughput(many, root, args.runs),
+            "workers": speedup(many, root, args.runs),
             "memory": memory(demos, root),
             "image_size": args.image_size,
             "demos_per_task": args.demos,

@@ -29,7 +29,7 @@ import pytest
 from typer.testing import CliRunner, Result
 
 from annotate.cli import app
-from skillbase import load
+from skillbase import load, locked
 from tests.annotate.pipeline_fixtures import (
     CRASH_DRIVER,
     EPOCH,
@@ -484,6 +484,7 @@ class FlakyServer(ThreadingHTTPServer):
         self.seen_faults: set[str] = set()
         self.auth: set[str | None] = set()
         self.broken = False
+        self.clean = False  # no faults: every first attempt is answered
 
     def action(self, user: str, auth: str | None) -> str:
         key = hashlib.sha256(user.encode()).hexdigest()
@@ -493,20 +494,26 @@ class FlakyServer(ThreadingHTTPServer):
             self.attempts[key] += 1
             if self.broken:
                 return "500"
-            if self.attempts[key] > 1:
+            if self.clean or self.attempts[key] > 1:
                 return "ok"
             fault = self.faults[(len(self.attempts) - 1) % len(self.faults)]
             self.seen_faults.add(fault)
             return fault
 
 
+ANSWER_NAME = re.compile(r"^(grasp|release|hold|lift|lower|move) object \d+$")
+
+
 def _answer(user: str) -> dict[str, Any]:
-    """A valid skill for the segment: its verb from the gripper event and the motion trend."""
-    line = next(x for x in user.splitlines() if x.startswith("This segment:"))
+    """A valid skill for the segment: its verb from the gripper event and the motion trend,
+    its object numbered by the instruction's length (tasks get skills of their own)."""
+    lines = user.splitlines()
+    line = next(x for x in lines if x.startswith("This segment:"))
     verb = ("grasp" if "gripper closes" in line else "release" if "gripper opens" in line
             else "hold" if "(still)" in line else "lift" if "mostly up" in line
             else "lower" if "mostly down" in line else "move")
-    return {"name": f"{verb} the object", "description": f"The robot does {verb}.",
+    words = len(next(x for x in lines if x.startswith("Task instruction:")).split())
+    return {"name": f"{verb} the object {words}", "description": f"The robot does {verb}.",
             "existing_id": None}
 
 
@@ -581,8 +588,7 @@ def test_openai_grounder_survives_a_flaky_server_and_caches(
     assert flaky.requests == sum(flaky.attempts.values())
     assert flaky.auth == {f"Bearer {SECRET}"}
     names = set(skill_names(tmp_path / "first").values())
-    assert names <= {f"{v} object" for v in ("grasp", "release", "hold", "lift", "lower",
-                                              "move")}  # the server's answers, not the stub's
+    assert all(ANSWER_NAME.match(n) for n in names), names  # the server's, not the stub's
 
     sent = flaky.requests
     invoke(demos, "--out", tmp_path / "second", "--cache-dir", cache, *common)
@@ -598,11 +604,41 @@ def test_openai_grounder_survives_a_flaky_server_and_caches(
     stub = invoke(demos, "--out", tmp_path / "stub", "--quiet")
     assert shard_skills(tmp_path / "third") == shard_skills(tmp_path / "stub")
 
-    for root in (tmp_path / "first", tmp_path / "second", tmp_path / "third", cache):
+    for root in (tmp_path / "first", tmp_path / "second", tmp_path / "third", cache,
+                 tmp_path / "cache3"):
         assert not _files_hold(root, SECRET.encode()), root
     assert SECRET not in first.output + third.output + stub.output
     assert manifest(tmp_path / "first")["runs"][0]["config"]["grounding"]["api_key_env"] == \
         "OPENAI_API_KEY"
+
+
+def test_a_resumed_openai_run_asks_the_same_questions(
+    recorded: dict[str, list[Path]], flaky: FlakyServer, tmp_path: Path
+) -> None:
+    """After a kill between the skill base commit and the manifest, the redone episode must not
+    see the skills it added itself: with the same cache, the killed and resumed run sends no
+    request at all and writes the uninterrupted bytes."""
+    flaky.clean = True
+    demos = gather(tmp_path / "demos", [*recorded["lift"], *recorded["stack"]])
+    cache = tmp_path / "cache"
+    flags = ["--grounder", "openai", "--base-url",
+             f"http://127.0.0.1:{flaky.server_port}/v1", "--model", "vlm", "--fallback", "fail",
+             "--cache-dir", str(cache), "--flush-every", "1", "--quiet"]
+    reference = tmp_path / "reference"
+    invoke(demos, "--out", reference, *flags)
+    asked = flaky.requests
+    out = tmp_path / "killed"
+    # The third episode (the first stack demo) adds skills; kill right after its commit.
+    killed = run_cli([str(demos), "--out", str(out), *flags], crash="commit:3")
+    assert killed.returncode == -signal.SIGKILL, killed.stderr[-2000:]
+    data = assert_consistent(out)
+    assert data is not None and len(data["episodes"]) == 2
+    assert len(load(out / "skillbase.json").skills) > data["skillbase"]["skills"]
+    invoke(demos, "--out", out, *flags, "--resume")
+    assert flaky.requests == asked  # every prompt was one the cache had seen
+    assert parquet_files(out) == parquet_files(reference)
+    assert [(s.id, s.name) for s in load(out / "skillbase.json").skills] == \
+        [(s.id, s.name) for s in load(reference / "skillbase.json").skills]
 
 
 # --- 8. bad input ----------------------------------------------------------------------------
@@ -662,6 +698,21 @@ def test_a_copied_input_is_annotated_once(recorded: dict[str, list[Path]], tmp_p
     assert summary_value(result, "episodes") == "2"
     assert summary_value(result, "episodes already in the shards") == "1"
     assert len(assert_consistent(tmp_path / "shards")["episodes"]) == 2  # type: ignore[index]
+
+
+def test_one_run_at_a_time_per_shards_folder(recorded: dict[str, list[Path]], tmp_path: Path
+                                             ) -> None:
+    """A second run on a folder that a run is writing fails at once and touches nothing."""
+    demos = gather(tmp_path / "demos", recorded["lift"])
+    out = tmp_path / "shards"
+    invoke(demos, "--out", out, "--quiet")
+    before = _folder_bytes(out)
+    with locked(out / "manifest.json"):  # what a running sce-annotate holds
+        done = run_cli([str(demos), "--out", str(out), "--quiet"])
+    assert done.returncode == 1
+    (line,) = done.stderr.strip().splitlines()
+    assert "another sce-annotate run is writing it" in line
+    assert _folder_bytes(out) == before
 
 
 def test_crash_driver_is_the_cli() -> None:
