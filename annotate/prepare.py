@@ -16,6 +16,7 @@ from annotate.config import AnnotateConfig
 from annotate.demo import Demo, Source, SyncReport
 from annotate.errors import BadInputError
 from annotate.grounding import MotionSummary, SegmentView
+from annotate.grounding.base import GripperEvent
 from annotate.readers import detect, get_reader
 from annotate.segment import SegmentResult, segment
 from annotate.shards import state_names
@@ -75,6 +76,18 @@ def _key_frame_indices(start: int, end: int, count: int) -> list[int]:
     return sorted({round(float(i)) for i in np.linspace(start, end - 1, count)})
 
 
+def _gripper_event(result: SegmentResult, start: int, end: int) -> GripperEvent:
+    """Phase 1's own verdict on a gripper segment: the signal Rule 1 read, before vs inside.
+
+    The opening alone can lag the command by several frames (an end-of-demo release may not
+    show in it at all), so the summary's own before/after guess would miss it.
+    """
+    signal = result.gripper
+    before = float(signal[max(start - 1, 0)])
+    inside = float(signal[start:end].mean())
+    return "close" if inside < before else "open"
+
+
 def _views(demo: Demo, result: SegmentResult, key_frames: int) -> tuple[SegmentView, ...]:
     camera = sorted(demo.images)[0] if demo.images else ""
     summaries = [
@@ -82,6 +95,7 @@ def _views(demo: Demo, result: SegmentResult, key_frames: int) -> tuple[SegmentV
             demo.eef_pos[s.start : s.end],
             demo.gripper[s.start : s.end],
             demo.timestamps[s.start : s.end],
+            event=_gripper_event(result, s.start, s.end) if s.boundary == "gripper" else "auto",
         )
         for s in result.segments
     ]

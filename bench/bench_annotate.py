@@ -127,56 +127,65 @@ def throughput(inputs: Path, scratch: Path, runs: int) -> dict[str, float]:
             "floor_frames_per_s": round(frames / floor_s, 1), "ratio": round(ratio, 3)}
 
 
-def _spin(seconds: float) -> int:
-    """Busy work for about `seconds` of one core."""
-    end, n = time.process_time() + seconds, 0
-    while time.process_time() < end:
-        n += 1
-    return n
+def _spin(rounds: int) -> int:
+    """A fixed amount of pure-Python work (a few hundred ms for 3e6 rounds)."""
+    total = 0
+    for i in range(rounds):
+        total += i * i % 7
+    return total
 
 
-def available_parallelism(seconds: float = 0.5) -> float:
-    """Work done by 2 busy processes over the work of 1 in the same wall time, right now.
+def available_parallelism(rounds: int = 3_000_000) -> float:
+    """Throughput of 2 processes doing the same fixed work at once over that of 1, right now.
 
-    2.0 on two idle cores; less when other processes hold the CPUs: the ceiling of (b).
+    2.0 on two idle physical cores; less when other processes hold the CPUs or the two CPUs
+    are hyper-threads of one core: the ceiling of (b).
     """
     with ProcessPoolExecutor(max_workers=2) as pool:
-        list(pool.map(_spin, [0.05, 0.05]))  # start both workers first
+        list(pool.map(_spin, [rounds // 10] * 2))  # start both workers first
         start = time.perf_counter()
-        list(pool.map(_spin, [seconds]))
+        list(pool.map(_spin, [rounds]))
         one = time.perf_counter() - start
         start = time.perf_counter()
-        list(pool.map(_spin, [seconds, seconds]))
+        list(pool.map(_spin, [rounds, rounds]))
         two = time.perf_counter() - start
     return 2 * one / two
 
 
+def _cpu(usage: resource.struct_rusage) -> float:
+    return usage.ru_utime + usage.ru_stime
+
+
 def speedup(inputs: Path, scratch: Path, runs: int) -> dict[str, float]:
+    """Best-of-`runs` wall times of --workers 1 and 2, with the CPU seconds of the best
+    workers-2 run: the main process (grounding, writing) and the workers (reading, Phase 1,
+    encoding). That run cannot take less than max(total / 2, main) on two free cores: the
+    speedup its CPU work allows (CPU seconds grow when the CPUs are shared, so it is a guide)."""
     ceiling = available_parallelism()
     base = AnnotateConfig()
-    times = {}
-    for workers in (1, 2):
-        config = replace(base, pipeline=replace(base.pipeline, workers=workers))
-        times[workers], frames = best_of(runs, annotation(inputs, config), scratch)
+    times: dict[int, float] = {1: float("inf"), 2: float("inf")}
+    main_cpu = workers_cpu = 0.0
+    frames = 0
+    for _ in range(runs):
+        for workers in (1, 2):  # alternate, so that both see the same load
+            config = replace(base, pipeline=replace(base.pipeline, workers=workers))
+            main_0, children_0 = (resource.getrusage(resource.RUSAGE_SELF),
+                                  resource.getrusage(resource.RUSAGE_CHILDREN))
+            seconds, frames = best_of(1, annotation(inputs, config), scratch)
+            main_1, children_1 = (resource.getrusage(resource.RUSAGE_SELF),
+                                  resource.getrusage(resource.RUSAGE_CHILDREN))
+            if seconds < times[workers]:
+                times[workers] = seconds
+                if workers == 2:  # the pool's workers are reaped when it shuts down
+                    main_cpu = _cpu(main_1) - _cpu(main_0)
+                    workers_cpu = _cpu(children_1) - _cpu(children_0)
     ratio = times[1] / times[2]
     ceiling = min(ceiling, available_parallelism())  # before and after: the worse one
-    # CPU seconds of one workers-2 run: the main process (grounding, writing) and the workers
-    # (reading, Phase 1, encoding). On two free cores it cannot take less than
-    # max(total / 2, main): the speedup that the CPU work allows, whatever else runs.
-    config = replace(base, pipeline=replace(base.pipeline, workers=2))
-    main_0, children_0 = resource.getrusage(resource.RUSAGE_SELF), \
-        resource.getrusage(resource.RUSAGE_CHILDREN)
-    best_of(1, annotation(inputs, config), scratch)
-    main_1, children_1 = resource.getrusage(resource.RUSAGE_SELF), \
-        resource.getrusage(resource.RUSAGE_CHILDREN)
-    main_cpu = (main_1.ru_utime + main_1.ru_stime) - (main_0.ru_utime + main_0.ru_stime)
-    workers_cpu = (children_1.ru_utime + children_1.ru_stime) - \
-        (children_0.ru_utime + children_0.ru_stime)
     allowed = times[1] / max((main_cpu + workers_cpu) / 2, main_cpu)
     inputs_n = len(list(iter_inputs(inputs)))
     print(f"(b) {inputs_n} inputs, {frames} frames: workers 1 {times[1]:.2f} s, workers 2 "
           f"{times[2]:.2f} s, speedup {ratio:.3f} (target >= 1.7; {os.cpu_count()} cores, "
-          f"2 busy processes got {ceiling:.2f}x the work of 1 meanwhile; CPU work of a "
+          f"2 busy processes got {ceiling:.2f}x the work of 1 meanwhile; CPU work of the "
           f"workers-2 run: main {main_cpu:.2f} s + workers {workers_cpu:.2f} s, which allows "
           f"{allowed:.2f}x on two free cores)")
     return {"inputs": inputs_n, "frames": frames, "seconds_workers_1": round(times[1], 3),
