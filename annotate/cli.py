@@ -219,7 +219,7 @@ def run_command(
     out: Annotated[Path, typer.Option(help="Shards folder to create or append to.")],
     config: Annotated[
         Path | None,
-        typer.Option(help="YAML config with sections read/segment/grounding/pipeline; "
+        typer.Option(help="YAML config with sections read/segment/grounding/pipeline/match; "
                      "flags below override it."),
     ] = None,
     skill_base: Annotated[
@@ -278,6 +278,14 @@ def run_command(
         str | None, typer.Option(help="Comma-separated cameras to store (default: all).")
     ] = None,
     jpeg_quality: Annotated[int | None, typer.Option(help="JPEG quality of stored frames.")] = None,
+    embedder_path: Annotated[
+        Path | None, typer.Option(help="Local sentence-embedding model folder for matching "
+                                  "candidate skill names by meaning (default: names only).")
+    ] = None,
+    match_threshold: Annotated[
+        float | None, typer.Option(help="Cosine similarity needed to reuse a skill "
+                                   "(with --embedder-path; default 0.85).")
+    ] = None,
     fmt: FormatOption = None,
     topic_map: TopicMapOption = None,
     typestore: TypestoreOption = None,
@@ -316,6 +324,7 @@ def run_command(
                     "skip_bad": skip_bad or None,
                     "cameras": tuple(c for c in cameras.split(",") if c) if cameras else None,
                 },
+                "match": {"embedder_path": embedder_path, "threshold": match_threshold},
             },
         )
         summary = annotate(

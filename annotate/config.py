@@ -7,6 +7,7 @@ read: {staleness: 0.15, typestore: ros2_humble}
 segment: {min_segment: 3}
 grounding: {grounder: openai, base_url: http://127.0.0.1:8000/v1, cache_dir: .cache/vlm}
 pipeline: {workers: 2, flush_every: 64, jpeg_quality: 90}
+match: {embedder_path: models/minilm, threshold: 0.85}
 ```
 """
 
@@ -23,6 +24,7 @@ from annotate.errors import AnnotateError
 from annotate.grounding import GroundingConfig
 from annotate.readers.base import ReadOptions
 from annotate.segment_config import SegmentConfig
+from skillbase import DEFAULT_THRESHOLD
 
 Executor = Literal["local", "ray"]
 # Pipeline settings that change how a run executes, not what it writes (a resumed run may
@@ -69,6 +71,25 @@ class PipelineConfig:
 
 
 @dataclass(frozen=True)
+class MatchConfig:
+    """How candidate skill names are matched to the skills of the base (they change the output).
+
+    embedder_path: a local sentence-embedding model folder; a candidate whose name matches no
+        skill by name or alias reuses the most similar skill by meaning (None: names only).
+    threshold: the cosine similarity needed to reuse a skill, in (0, 1].
+    """
+
+    embedder_path: Path | None = None
+    threshold: float = DEFAULT_THRESHOLD
+
+    def __post_init__(self) -> None:
+        if isinstance(self.threshold, bool) or not isinstance(self.threshold, int | float):
+            raise AnnotateError(f"threshold must be a number, got {self.threshold!r}")
+        if not 0 < self.threshold <= 1:
+            raise AnnotateError(f"threshold must be within (0, 1], got {self.threshold}")
+
+
+@dataclass(frozen=True)
 class AnnotateConfig:
     """The resolved settings of a run (stored in the shards' manifest)."""
 
@@ -76,6 +97,7 @@ class AnnotateConfig:
     segment: SegmentConfig = field(default_factory=SegmentConfig)
     grounding: GroundingConfig = field(default_factory=GroundingConfig)
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    match: MatchConfig = field(default_factory=MatchConfig)
 
     def to_json(self) -> dict[str, Any]:
         """JSON-ready and free of machine-specific noise (paths as strings)."""
@@ -91,7 +113,7 @@ class AnnotateConfig:
 
         return {
             section: plain(dataclasses.asdict(getattr(self, section)))
-            for section in ("read", "segment", "grounding", "pipeline")
+            for section in _SECTIONS
         }
 
     def output_settings(self) -> dict[str, Any]:
@@ -103,6 +125,8 @@ class AnnotateConfig:
         """The settings (as `to_json` gives them) that change what a run writes: all but
         EXECUTION_SETTINGS (the shards do not depend on the workers or on --skip-bad)."""
         out = {section: dict(values) for section, values in settings.items()}
+        # Runs recorded before the match section existed matched by names only (the defaults).
+        out.setdefault("match", {"embedder_path": None, "threshold": DEFAULT_THRESHOLD})
         for key in EXECUTION_SETTINGS:
             out.get("pipeline", {}).pop(key, None)
         return out
@@ -113,8 +137,9 @@ _SECTIONS: dict[str, type] = {
     "segment": SegmentConfig,
     "grounding": GroundingConfig,
     "pipeline": PipelineConfig,
+    "match": MatchConfig,
 }
-_PATH_FIELDS = {"topic_map", "cache_dir", "model_path"}
+_PATH_FIELDS = {"topic_map", "cache_dir", "model_path", "embedder_path"}
 
 
 def _build(section: str, values: dict[str, Any], source: str) -> Any:

@@ -23,6 +23,7 @@ from typing import Any
 from tqdm import tqdm
 
 from annotate.config import AnnotateConfig
+from annotate.embedding import load_embedder
 from annotate.errors import AnnotateError
 from annotate.executor import ordered_map
 from annotate.grounding import KnownSkill, get_grounder, ground_all
@@ -325,7 +326,10 @@ def _annotate(
     paths = [str(p) for p in iter_inputs(inputs)]
     skip = manifest.episode_ids()
     seen = set(skip)  # the workers only know `skip`; copies within this run are caught here
-    with open_session(base_path, run=run_id) as session:
+    embedder = load_embedder(config.match.embedder_path)
+    with open_session(
+        base_path, run=run_id, embedder=embedder, threshold=config.match.threshold
+    ) as session:
         _remove_leftovers(out, manifest)
         run = _Run(out, manifest, config, run_id, session, summary)
         pipe = config.pipeline

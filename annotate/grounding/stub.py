@@ -41,20 +41,30 @@ def _clause_at(nouns: InstructionNouns, index: int) -> Clause:
     return nouns.clauses[max(0, min(index, len(nouns.clauses) - 1))]
 
 
+def _object(clause: Clause) -> str:
+    """The object as the instruction names it, adjectives included ("red cube"), so that two
+    tasks naming the same object the same way share its skills whatever else they name."""
+    return clause.target_phrase or clause.target or "object"
+
+
+def _place(clause: Clause) -> str | None:
+    return clause.destination_phrase or clause.destination
+
+
 def _grip_name(clause: Clause) -> str:
     """What the gripper closes on: a fixture's handle, or the object itself."""
-    target = clause.target or "object"
+    target = _object(clause)
     return f"{target} handle" if clause.is_fixture else target
 
 
 def _holding_motion(view: SegmentView, clause: Clause) -> _Named:
-    obj = clause.target or "object"
+    obj = _object(clause)
     if clause.verb_class != "transport" or clause.is_fixture:
         verb = "pull" if clause.verb_class == "transport" else clause.verb_class
         return _Named(f"{verb} the {obj}", f"{verb.capitalize()} the {obj} while holding it.")
     dx, dy, dz = view.motion.displacement
     lateral = math.hypot(dx, dy)
-    dest = clause.destination
+    dest = _place(clause)
     if abs(dz) >= lateral and dz > 0:
         return _Named(f"lift the {obj}", f"Raise the grasped {obj} upward.")
     if abs(dz) >= lateral:
@@ -71,10 +81,10 @@ def _holding_motion(view: SegmentView, clause: Clause) -> _Named:
 
 def _free_motion(view: SegmentView, nouns: InstructionNouns) -> _Named:
     if view.grasps_before < max(len(nouns.clauses), 1):
-        obj = _clause_at(nouns, view.grasps_before).target or "object"
+        obj = _object(_clause_at(nouns, view.grasps_before))
         return _Named(f"reach the {obj}", f"Move the open gripper to the {obj}.")
     last = _clause_at(nouns, len(nouns.clauses) - 1)
-    place = last.destination or last.target or "object"
+    place = _place(last) or _object(last)
     return _Named(f"retreat from the {place}", f"Move the open gripper away from the {place}.")
 
 

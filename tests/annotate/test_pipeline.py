@@ -279,7 +279,8 @@ def test_ray_executor_gives_the_same_parquet_bytes(
 def test_appending_a_new_task_keeps_earlier_files_and_ids(
     recorded: dict[str, list[Path]], tmp_path: Path
 ) -> None:
-    old_tasks = ("lift", "stack", "pick-place-bread")
+    # The new task, stack, names the red cube as lift does: it reuses lift's reach and grasp.
+    old_tasks = ("lift", "pick-place-bread", "pick-place-can")
     old = gather(tmp_path / "old", [p for t in old_tasks for p in recorded[t]])
     both = gather(tmp_path / "both", [p for t in TASKS for p in recorded[t]])
     out = tmp_path / "shards"
@@ -289,20 +290,21 @@ def test_appending_a_new_task_keeps_earlier_files_and_ids(
     second = invoke(both, "--out", out, "--quiet")
     after, base2 = parquet_files(out), load(out / "skillbase.json")
     assert {name: after[name] for name in before} == before  # byte-identical
-    assert set(after) - set(before) == {"data/task=pick-place-can/part-00000.parquet"}
+    assert set(after) - set(before) == {"data/task=stack/part-00000.parquet"}
     assert summary_value(second, "episodes") == "2"
     assert summary_value(second, "episodes already in the shards") == "6"
     assert base2.version == base1.version + 1
     assert [(s.id, s.name) for s in base2.skills[: len(base1.skills)]] == \
         [(s.id, s.name) for s in base1.skills]
     data = manifest(out)
-    can = [e for e in data["episodes"] if e["task"] == "pick-place-can"]
-    assert len(can) == 2 and data["task_order"] == [*sorted(old_tasks), "pick-place-can"]
+    new = [e for e in data["episodes"] if e["task"] == "stack"]
+    assert len(new) == 2 and data["task_order"] == [*sorted(old_tasks), "stack"]
     assert [e["episode_index"] for e in data["episodes"]] == list(range(8))
     old_ids = {s.id: s.name for s in base1.skills}
-    reused = {i for e in can for i in e["skills"]} & set(old_ids)
+    reused = {i for e in new for i in e["skills"]} & set(old_ids)
     assert reused  # the new task reuses skills of the earlier ones, under their old ids
-    new_part = pq.read_table(out / "data/task=pick-place-can/part-00000.parquet")
+    assert {"reach red cube", "grasp red cube"} <= {old_ids[i] for i in reused}  # lift's
+    new_part = pq.read_table(out / "data/task=stack/part-00000.parquet")
     pairs = set(zip(new_part["skill_id"].to_pylist(), new_part["skill"].to_pylist(), strict=True))
     assert {(i, old_ids[i]) for i in reused} <= pairs
 
@@ -316,9 +318,9 @@ def test_appending_a_new_task_keeps_earlier_files_and_ids(
     assert [r["episodes_added"] for r in runs] == [6, 2, 0]
     assert all(r["finished"] for r in runs)
     added_by = {e["episode_id"]: e["run"] for e in data["episodes"]}
-    assert {added_by[e["episode_id"]] for e in can} == {runs[1]["run"]}
+    assert {added_by[e["episode_id"]] for e in new} == {runs[1]["run"]}
     assert set(added_by.values()) == {runs[0]["run"], runs[1]["run"]}
-    assert data["parts"]["data/task=pick-place-can/part-00000.parquet"]["run"] == runs[1]["run"]
+    assert data["parts"]["data/task=stack/part-00000.parquet"]["run"] == runs[1]["run"]
     assert [h.run for h in load(out / "skillbase.json").history] == [runs[0]["run"],
                                                                        runs[1]["run"]]
     assert hashlib.sha256((out / "skillbase.json").read_bytes()).hexdigest() == \

@@ -172,9 +172,9 @@ def test_stub_fallback_after_the_retries(server: ScriptedServer,
                                          caplog: pytest.LogCaptureFixture) -> None:
     g = grounder(server, [], default="500", retries=2, fallback="stub")
     with caplog.at_level(logging.WARNING):
-        got = g.ground_many(VIEWS[:2], [KnownSkill(4, "grasp the bowl")])
+        got = g.ground_many(VIEWS[:2], [KnownSkill(4, "grasp the black bowl")])
     assert [(c.name, c.source, c.existing_id) for c in got] == [
-        ("reach the bowl", "fallback", None), ("grasp the bowl", "fallback", 4)]
+        ("reach the black bowl", "fallback", None), ("grasp the black bowl", "fallback", 4)]
     assert server.script.requests == 6  # 3 attempts per segment
     assert "HTTP 500" in caplog.text and SECRET not in caplog.text
 
@@ -208,7 +208,7 @@ def test_unreachable_server_falls_back(monkeypatch: pytest.MonkeyPatch) -> None:
     config = GroundingConfig(grounder="openai", base_url=f"http://127.0.0.1:{port}/v1",
                              timeout_s=TIMEOUT_S, retries=1, backoff_s=0.01, fallback="stub")
     got = get_grounder("openai", config).ground(VIEWS[1], [])
-    assert (got.name, got.source) == ("grasp the bowl", "fallback")
+    assert (got.name, got.source) == ("grasp the black bowl", "fallback")
     with pytest.raises(GroundingError, match="cannot connect"):
         get_grounder("openai", GroundingConfig(**{**config.to_dict(), "fallback": "fail",
                                                   "cache_dir": None})).ground(VIEWS[1], [])

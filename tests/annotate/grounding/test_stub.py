@@ -53,8 +53,9 @@ def test_names_are_reused_across_tasks_and_match_known_skills() -> None:
     assert [c.name for c in second[:3]] == ["reach the can", "grasp the can", "lift the can"]
     assert [c.existing_id for c in second[:3]] == [0, 1, 2]
     assert second[3].existing_id is None  # "carry the can to the box" is new
-    # Every pick task starts by reaching its object, named by the head noun.
-    for text, obj in [("pick up the red cube", "cube"), ("put the black bowl on the plate", "bowl"),
+    # Every pick task starts by reaching its object, named as the instruction names it.
+    for text, obj in [("pick up the red cube", "red cube"),
+                      ("put the black bowl on the plate", "black bowl"),
                       ("put the milk carton in its bin", "milk carton")]:
         assert names(episode(text))[:2] == [f"reach the {obj}", f"grasp the {obj}"]
     # Known names match whatever their case and final full stop.
@@ -76,10 +77,27 @@ def test_two_objects_follow_the_clauses() -> None:
              (None, (0.1, 0.1, 0.1)), ("close", (0, 0, 0)), (None, (0, 0, 0.1)),
              (None, (0.2, 0, 0)), (None, (0, 0, -0.1)), ("open", (0, 0, 0)), (None, (0, 0, 0.1))]
     assert names(episode("open the top drawer and put the bowl inside", steps)) == [
-        "reach the drawer", "grasp the drawer handle", "pull the drawer",
-        "release the drawer handle", "reach the bowl", "grasp the bowl", "lift the bowl",
-        "carry the bowl to the drawer", "lower the bowl into the drawer", "release the bowl",
-        "retreat from the drawer"]
+        "reach the top drawer", "grasp the top drawer handle", "pull the top drawer",
+        "release the top drawer handle", "reach the bowl", "grasp the bowl", "lift the bowl",
+        "carry the bowl to the top drawer", "lower the bowl into the top drawer",
+        "release the bowl", "retreat from the top drawer"]
+
+
+def test_lift_and_stack_share_their_skills() -> None:
+    """The same object named the same way ("red cube") gets the same skills in both tasks,
+    so a stack episode reuses the ids a lift episode added."""
+    stub = StubGrounder()
+    lift = ground_all(stub, episode("pick up the red cube"), [])
+    assert [c.name for c in lift[:3]] == ["reach the red cube", "grasp the red cube",
+                                          "lift the red cube"]
+    skills = [KnownSkill(i, c.name, c.description) for i, c in enumerate(lift)]
+    stack = ground_all(stub, episode("stack the red cube on the green cube"), skills)
+    assert [(c.name, c.existing_id) for c in stack[:2]] == [
+        ("reach the red cube", 0), ("grasp the red cube", 1)]
+    assert {"reach the red cube", "grasp the red cube"} <= \
+        {c.name for c in lift} & {c.name for c in stack}
+    assert stack[3].name == "carry the red cube to the green cube"
+    assert stack[3].existing_id is None  # lift carries to no place: a skill of its own
 
 
 def test_still_segment_and_missing_instruction() -> None:

@@ -99,9 +99,9 @@ def test_random_model_runs_end_to_end_and_falls_back(model_dir: Path) -> None:
         return real_generate(**kwargs)
 
     model.generate = spy
-    got = g.ground_many(VIEWS[:2], [KnownSkill(3, "grasp the bowl")])
-    assert [(c.name, c.source) for c in got] == [("reach the bowl", "fallback"),
-                                                 ("grasp the bowl", "fallback")]
+    got = g.ground_many(VIEWS[:2], [KnownSkill(3, "grasp the black bowl")])
+    assert [(c.name, c.source, c.existing_id) for c in got] == [
+        ("reach the black bowl", "fallback", None), ("grasp the black bowl", "fallback", 3)]
     assert got[1].existing_id == 3 and g.generations == 2
     # The frames went through the vision tower: one placeholder run per image, greedy decoding.
     inputs = seen[0]
