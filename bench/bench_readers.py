@@ -7,7 +7,7 @@ library (h5py, mcap + mcap_ros2, rosbags AnyReader). Target ratio >= 0.8.
 Memory: peak RSS of reading a folder of N demos against 10 N demos, each in a fresh process
 (target <= 1.2x: memory is bounded by one episode, not by the folder).
 
-    .venv/bin/python bench/bench_readers.py [--demos 3] [--image-size 84] [--formats mcap,rosbag2]
+    .venv/bin/python bench/bench_readers.py [--task stack] [--demos 6] [--image-size 84] [--formats mcap,rosbag2]
 """
 
 from __future__ import annotations
@@ -77,15 +77,17 @@ def best_of(runs: int, work: Callable[[], int]) -> tuple[float, int]:
     return best, count
 
 
-def record_set(root: Path, demos: int, image_size: int, formats: Sequence[str]) -> None:
-    env = make_env("lift", image_size=image_size)
+def record_set(
+    root: Path, demos: int, image_size: int, formats: Sequence[str], task: str
+) -> None:
+    env = make_env(task, image_size=image_size)
     try:
         episodes = [e for e in (record_episode(env, seed) for seed in range(demos + 3)) if e]
     finally:
         env.close()
     for fmt in formats:
         for i, episode in enumerate(episodes[:demos]):
-            path = root / fmt / output_name(f"lift_{i:03d}", fmt)
+            path = root / fmt / output_name(f"{task}_{i:03d}", fmt)
             path.parent.mkdir(parents=True, exist_ok=True)
             write_episode(episode, path, fmt, WriterOptions())
 
@@ -162,9 +164,10 @@ def memory(root: Path, demos: int) -> dict[str, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--demos", type=int, default=3)
+    parser.add_argument("--task", default="stack", help="task whose demos are read")
+    parser.add_argument("--demos", type=int, default=6)
     parser.add_argument("--image-size", type=int, default=84)
-    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--runs", type=int, default=5)
     parser.add_argument(
         "--formats",
         type=lambda text: [f for f in text.split(",") if f],
@@ -178,7 +181,7 @@ def main() -> None:
         parser.error(f"--formats: unknown {unknown}, choose from {','.join(FORMATS)}")
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        record_set(root, args.demos, args.image_size, args.formats)
+        record_set(root, args.demos, args.image_size, args.formats, args.task)
         measured = throughput(root, args.runs, args.formats)
         full = set(args.formats) == set(FORMATS)
         memory_mb = memory(root, args.demos) if full else None
