@@ -21,6 +21,7 @@ import pyarrow.parquet as pq
 SCHEMA_VERSION = 1
 DATA_DIR = "data"
 BOUNDARIES = ("start", "gripper", "motion")
+IMAGE_PREFIX = "observation.images."
 
 
 @dataclass(frozen=True)
@@ -164,9 +165,15 @@ def write_part(path: Path, episodes: Sequence[EpisodeRows], target: pa.Schema) -
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     rows = 0
     try:
+        # JPEG bytes do not compress: zstd on them only costs CPU in the (serial) writer.
+        compression = {
+            f.name: "none" if f.name.startswith(IMAGE_PREFIX) else "zstd" for f in target
+        }
         with pq.ParquetWriter(
-            tmp, target, compression="zstd", use_dictionary=["episode_id", "task", "instruction",
-                                                             "skill", "boundary"]
+            tmp,
+            target,
+            compression=compression,  # type: ignore[arg-type]
+            use_dictionary=["episode_id", "task", "instruction", "skill", "boundary"],
         ) as writer:
             for episode in episodes:
                 table = episode.table(target)
