@@ -13,6 +13,7 @@ from typing import Any, TypeVar
 
 from annotate.errors import AnnotateError
 
+CHUNK = 4  # inputs per pool task
 T = TypeVar("T")
 R = TypeVar("R")
 
@@ -35,17 +36,34 @@ def ordered_map(
         yield from _pool_map(fn, items, args, workers)
 
 
+def _run_chunk(fn: Callable[..., R], chunk: list[T], args: tuple[Any, ...]) -> list[R]:
+    return [fn(item, *args) for item in chunk]
+
+
+def _chunks(items: Iterable[T], size: int) -> Iterator[list[T]]:
+    chunk: list[T] = []
+    for item in items:
+        chunk.append(item)
+        if len(chunk) == size:
+            yield chunk
+            chunk = []
+    if chunk:
+        yield chunk
+
+
 def _pool_map(fn: Callable[..., R], items: Iterable[T], args: tuple[Any, ...], workers: int
               ) -> Iterator[R]:
+    # A few inputs per task: one round trip (and one pickling of `args`) per chunk instead of
+    # per input, which is most of the pool's overhead on many small demos.
     window = 2 * workers
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        pending: deque[Future[R]] = deque()
-        for item in items:
-            pending.append(pool.submit(fn, item, *args))
+        pending: deque[Future[list[R]]] = deque()
+        for chunk in _chunks(items, CHUNK):
+            pending.append(pool.submit(_run_chunk, fn, chunk, args))
             if len(pending) >= window:
-                yield pending.popleft().result()
+                yield from pending.popleft().result()
         while pending:
-            yield pending.popleft().result()
+            yield from pending.popleft().result()
 
 
 def _ray_map(
