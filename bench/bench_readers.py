@@ -7,7 +7,8 @@ library (h5py, mcap + mcap_ros2, rosbags AnyReader). Target ratio >= 0.8.
 Memory: peak RSS of reading a folder of N demos against 10 N demos, each in a fresh process
 (target <= 1.2x: memory is bounded by one episode, not by the folder).
 
-    .venv/bin/python bench/bench_readers.py [--task stack] [--demos 6] [--image-size 84] [--formats mcap,rosbag2]
+    .venv/bin/python bench/bench_readers.py [--task stack] [--demos 6] [--image-size 84]
+        [--formats mcap,rosbag2]
 """
 
 from __future__ import annotations

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 
 from sim.env import CONTROL_FREQ, SimEnv
@@ -74,10 +72,3 @@ def record_episode(env: SimEnv, seed: int) -> RecordedEpisode | None:
         },
     )
 
-
-def successful_episodes(
-    env: SimEnv, seeds: Sequence[int]
-) -> list[RecordedEpisode]:
-    """The successful episodes among `seeds`, in order (a convenience for tests)."""
-    kept = [record_episode(env, seed) for seed in seeds]
-    return [episode for episode in kept if episode is not None]
