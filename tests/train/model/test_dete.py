@@ -1,0 +1,172 @@
+"""DETE (Eqs. 2-6) and expert growth: the properties that limit interference between skills."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+from torch.nn import functional as F
+
+from train.config import DataConfig, ModelConfig, TrainConfig
+from train.model import PolicySpec, SCEPolicy
+from train.model.adapters import ExpertPool
+from train.model.dete import DETE
+
+DIM, COND, RANK = 16, 24, 4
+
+
+def _pool(experts: int) -> ExpertPool:
+    torch.manual_seed(0)
+    pool = ExpertPool(DIM, RANK, experts)
+    for param in pool.parameters():  # trained-looking weights (the up projection starts at 0)
+        torch.nn.init.normal_(param, std=0.3)
+    return pool
+
+
+def _naive(pool: ExpertPool, y: torch.Tensor, k: int) -> torch.Tensor:
+    down = torch.cat(list(pool.down))[k]
+    up = torch.cat(list(pool.up))[k]
+    hidden = F.gelu(y @ down + torch.cat(list(pool.down_bias))[k])
+    return hidden @ up + torch.cat(list(pool.up_bias))[k]
+
+
+def test_hard_routing_runs_each_sample_through_its_expert_only() -> None:
+    pool = _pool(3)
+    y = torch.randn(5, 7, DIM)
+    route = torch.tensor([0, 2, 1, 2, 0])
+    out = pool.routed(y, route)
+    for b in range(5):
+        torch.testing.assert_close(out[b], _naive(pool, y[b], int(route[b])))
+
+
+def test_transition_mixture_is_the_weighted_sum_of_every_expert() -> None:
+    pool = _pool(3)
+    y = torch.randn(4, 6, DIM)
+    weights = torch.softmax(torch.randn(4, 3), -1)
+    out = pool.mixture(y, weights)
+    for b in range(4):
+        expected = sum(weights[b, j] * _naive(pool, y[b], j) for j in range(3))
+        torch.testing.assert_close(out[b], expected)
+
+
+def test_old_skill_expert_output_unchanged_by_growth() -> None:
+    torch.manual_seed(0)
+    layer = DETE(DIM, COND, RANK, transition_experts=2, skills=3)
+    for param in layer.parameters():
+        torch.nn.init.normal_(param, std=0.3)
+    y = torch.randn(6, 5, DIM)
+    route = torch.tensor([0, 1, 2, 1, 0, 2])
+    before = layer.execution.routed(y, route).clone()
+    layer.grow(4)
+    assert layer.execution.size == 7
+    after = layer.execution.routed(y, route)
+    assert torch.equal(before, after)
+
+
+def _policy(method: str, skills: int = 3, tasks: int = 2) -> SCEPolicy:
+    config = TrainConfig(
+        method=method,  # type: ignore[arg-type]
+        data=DataConfig(chunk=4),
+        model=ModelConfig(hidden=16, layers=2, heads=2, vision_channels=4, adapter_dim=4,
+                          transition_experts=2),
+    )
+    torch.manual_seed(0)
+    policy = SCEPolicy(PolicySpec.for_method(config, ("agentview",), 16, 15, 7))
+    policy.grow(skills=skills, tasks=tasks)
+    for param in policy.parameters():
+        torch.nn.init.normal_(param, std=0.2)
+    return policy
+
+
+def _inputs(batch: int = 4) -> tuple[torch.Tensor, ...]:
+    g = torch.Generator().manual_seed(1)
+    z = torch.randn(batch, 16, generator=g)
+    e = torch.randn(batch, 16, generator=g)
+    x = torch.randn(batch, 4, 7, generator=g)
+    t = torch.rand(batch, generator=g)
+    return z, e, x, t
+
+
+def test_growth_keeps_every_old_parameter_bit_identical() -> None:
+    policy = _policy("sce")
+    before = {name: p.detach().clone() for name, p in policy.named_parameters()}
+    identity = {name: p for name, p in policy.named_parameters()}
+    new = policy.grow(skills=2)
+    assert new and policy.spec.skills == 5 and policy.spec.skill_chunks == (3, 2)
+    after = dict(policy.named_parameters())
+    for name, value in before.items():
+        assert after[name] is identity[name], name  # the very same tensor object
+        assert torch.equal(after[name], value), name
+    assert set(after) - set(before)  # the new experts are registered parameters
+
+
+def test_execution_only_policy_output_unchanged_for_old_skills_after_growth() -> None:
+    """w/o TEB the decoder's adapter is the routed execution expert alone: a sample routed to an
+    old skill gets exactly the same velocity after experts for new skills are added."""
+    policy = _policy("sce-no-teb").eval()
+    z, e, x, t = _inputs()
+    route = torch.tensor([0, 2, 1, 0])
+    probs = torch.softmax(policy.skill_logits(z, e), -1)  # type: ignore[arg-type]
+    before, _, _ = policy.velocity(z, e, x, t, probs, route)
+    policy.grow(skills=3)
+    probs = torch.softmax(policy.skill_logits(z, e), -1)  # type: ignore[arg-type]
+    after, _, _ = policy.velocity(z, e, x, t, probs, route)
+    assert torch.equal(before, after)
+
+
+def test_optimizer_built_after_growth_trains_the_new_experts() -> None:
+    policy = _policy("sce")
+    policy.grow(skills=1)
+    new_up = policy.adapters[0].execution.up[-1]
+    start = new_up.detach().clone()
+    optimizer = torch.optim.AdamW(policy.parameters(), lr=1e-2)
+    from train.model import Batch
+
+    batch = Batch(
+        images=torch.rand(4, 1, 3, 16, 16), state=torch.randn(4, 15), instructions=["lift"] * 4,
+        actions=torch.randn(4, 4, 7), mask=torch.ones(4, 4),
+        skill=torch.tensor([3, 3, 0, 1]), task=torch.zeros(4, dtype=torch.long),
+    )
+    policy.loss(batch, torch.randn(4, 4, 7), torch.rand(4), 0.1)["loss"].backward()
+    optimizer.step()
+    assert not torch.equal(start, new_up.detach())
+
+
+def test_alpha_is_a_probability_and_the_ablations_fix_it() -> None:
+    z, e, x, t = _inputs()
+    route = torch.tensor([0, 1, 2, 0])
+    for method, expected in (("sce", None), ("sce-no-teb", 1.0), ("sce-no-eeb", 0.0)):
+        policy = _policy(method)
+        probs = torch.softmax(policy.skill_logits(z, e), -1)  # type: ignore[arg-type]
+        _, hidden, alpha = policy.velocity(z, e, x, t, probs, route)
+        assert alpha is not None and alpha.shape == (4, 2)
+        assert hidden.shape == (4, 4, 16)
+        if expected is None:
+            assert ((alpha > 0) & (alpha < 1)).all()
+        else:
+            assert torch.equal(alpha, torch.full_like(alpha, expected))
+
+
+def test_checkpoint_spec_rebuilds_the_grown_shapes() -> None:
+    policy = _policy("sce")
+    policy.grow(skills=2)
+    rebuilt = SCEPolicy(PolicySpec.from_json(policy.spec.to_json()))
+    rebuilt.load_state_dict(policy.state_dict())  # strict: every chunk has a partner
+    assert rebuilt.spec == policy.spec
+
+
+def test_task_moe_routes_by_task_and_has_dete_sized_adapters() -> None:
+    moe, sce = _policy("task-moe"), _policy("sce")
+    assert moe.adapters[0].experts.bottleneck == sce.adapters[0].execution.bottleneck
+    z, e, x, t = _inputs()
+    a, _, _ = moe.velocity(z, e, x, t, None, torch.tensor([0, 0, 0, 0]))
+    b, _, _ = moe.velocity(z, e, x, t, None, torch.tensor([1, 1, 1, 1]))
+    assert not torch.allclose(a, b)
+
+
+@pytest.mark.parametrize("method", ["sequential", "er", "multitask"])
+def test_plain_methods_have_no_adapters(method: str) -> None:
+    policy = _policy(method)
+    assert len(policy.adapters) == 0 and policy.skill_head is None
+    assert dataclasses.asdict(policy.spec)["adapter"] == "none"

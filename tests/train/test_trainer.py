@@ -1,0 +1,215 @@
+"""`sce-train` end to end on real shards: every method, no future leak, resume, DDP, continue."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+from tests.train.conftest import TASKS, tiny_config
+from train import shard_reader
+from train.config import METHODS, TrainConfig, dump_config
+from train.errors import TrainError
+from train.run_dir import Plan, RunDir
+from train.trainer import TrainRequest, train
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _weights(run: Path, stage: int) -> dict[str, torch.Tensor]:
+    data = torch.load(run / "checkpoints" / f"stage_{stage:02d}.pt", weights_only=True)
+    return data["model"]
+
+
+def _run(shards: Path, out: Path, config: TrainConfig, **kwargs: object) -> RunDir:
+    return train(TrainRequest(shards=shards, out=out, config=config, progress=False, **kwargs))
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_completes_and_writes_offline_metrics(
+    method: str, shards: Path, tmp_path: Path
+) -> None:
+    run = _run(shards, tmp_path / method, tiny_config(method, steps=4))
+    plan = Plan.load(run.plan)
+    expected = 1 if method == "multitask" else len(TASKS)
+    assert len(plan.stages) == expected
+    assert run.completed_stages() == list(range(expected))
+    last = json.loads(run.offline_metrics(expected - 1).read_text())
+    assert sorted(last["tasks"]) == sorted(TASKS)  # every task seen so far
+    for values in last["tasks"].values():
+        assert values["action_mse"] > 0
+        has_head = method.startswith("sce")
+        assert (values["skill_accuracy"] is not None) == has_head
+    assert yaml.safe_load(run.config.read_text())["method"] == method
+    assert not run.last.exists()  # the in-stage checkpoint is gone once a stage is complete
+    assert list(run.tensorboard.iterdir())
+
+
+def test_replay_and_heldout_follow_the_method(shards: Path, tmp_path: Path) -> None:
+    er = Plan.load(_run(shards, tmp_path / "er", tiny_config("er", steps=2)).plan)
+    seq = Plan.load(_run(shards, tmp_path / "seq", tiny_config("sequential", steps=2)).plan)
+    assert [len(s.replay) for s in er.stages] == [0, 1, 2]  # 1 demo per earlier task
+    assert all(not s.replay for s in seq.stages)
+    for plan in (er, seq):
+        for stage in plan.stages:
+            for task in stage.tasks:
+                assert not set(plan.heldout[task]) & set(stage.train)
+
+
+def test_nothing_from_a_later_stage_is_read_before_its_stage(
+    shards: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    reads: list[tuple[int, str]] = []  # (stages finished so far, task of the episode read)
+    finished = [0]
+    original = shard_reader.read_episodes
+
+    def spy(index, refs, cameras):  # type: ignore[no-untyped-def]
+        reads.extend((finished[0], r.task) for r in refs)
+        return original(index, refs, cameras)
+
+    monkeypatch.setattr("train.trainer.read_episodes", spy)
+
+    def after(run: RunDir, stage: int) -> None:
+        finished[0] = stage + 1
+
+    run = _run(shards, tmp_path / "leak", tiny_config("sce", steps=2), after_stage=after)
+    order = [s.tasks[0] for s in Plan.load(run.plan).stages]
+    assert reads
+    for done, task in reads:
+        assert order.index(task) <= done, f"{task} read while only {done} stages were done"
+    # and each stage did read its own task
+    own = {(d, t) for d, t in reads if order.index(t) == d}
+    assert own == set(enumerate(order))
+
+
+def test_normalisation_uses_only_the_stage_data(shards: Path, tmp_path: Path) -> None:
+    run = _run(shards, tmp_path / "norm", tiny_config("sequential", steps=2))
+    first = torch.load(run.stage_checkpoint(0), weights_only=True)["normalizer"]
+    plan = Plan.load(run.plan)
+    index = shard_reader.open_shards(shards)
+    refs = [e for e in index.episodes if e.episode_id in plan.stages[0].train]
+    episodes = shard_reader.read_episodes(index, refs, index.cameras)
+    from train.normalize import Normalizer
+
+    expected = Normalizer.from_episodes(episodes).to_json()
+    assert first == expected
+
+
+def _cli(*args: object, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "tests.train.kill_driver", *map(str, args)],
+        cwd=REPO, capture_output=True, text=True, env={**os.environ, **(env or {})}, timeout=600,
+    )
+
+
+def test_resume_after_kill_matches_an_uninterrupted_run(shards: Path, tmp_path: Path) -> None:
+    config = tmp_path / "tiny.yaml"
+    config.write_text(dump_config(tiny_config("sce", steps=8)))
+    base = ["--shards", shards, "--config", config, "--quiet"]
+    whole = _cli(*base, "--out", tmp_path / "whole")
+    assert whole.returncode == 0, whole.stderr
+    # killed inside stage 1 after step 5 (checkpoints at 3 and 6: steps 4-5 are lost)
+    killed = _cli(*base, "--out", tmp_path / "killed", env={"SCE_TEST_KILL": "1:5"})
+    assert killed.returncode == -9
+    assert RunDir(tmp_path / "killed").completed_stages() == [0]
+    assert torch.load(tmp_path / "killed/checkpoints/last.pt", weights_only=True)["step"] == 3
+    resumed = _cli(*base, "--out", tmp_path / "killed", "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    for stage in range(len(TASKS)):
+        a, b = _weights(tmp_path / "whole", stage), _weights(tmp_path / "killed", stage)
+        assert a.keys() == b.keys()
+        for name in a:
+            assert torch.equal(a[name], b[name]), (stage, name)
+
+
+def test_two_process_ddp_matches_a_single_process(shards: Path, tmp_path: Path) -> None:
+    config = tmp_path / "tiny.yaml"
+    config.write_text(dump_config(tiny_config("sce", steps=4)))
+    args = ["--shards", shards, "--config", config, "--quiet", "--stages"]
+    stages = tmp_path / "stages.yaml"
+    stages.write_text("[lift, stack]\n")
+    single = _cli(*args, stages, "--out", tmp_path / "single")
+    assert single.returncode == 0, single.stderr
+    ddp = subprocess.run(
+        [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", "2",
+         "-m", "tests.train.kill_driver", *map(str, args), stages, "--out", tmp_path / "ddp"],
+        cwd=REPO, capture_output=True, text=True, timeout=600,
+    )
+    assert ddp.returncode == 0, ddp.stderr[-3000:]
+    for stage in (0, 1):
+        a, b = _weights(tmp_path / "single", stage), _weights(tmp_path / "ddp", stage)
+        for name in a:
+            x, y = _without_gauge(name, a[name]), _without_gauge(name, b[name])
+            torch.testing.assert_close(x, y, rtol=1e-4, atol=2e-6, msg=name)
+        offline = [
+            json.loads((tmp_path / r / "offline" / f"stage_{stage:02d}.json").read_text())
+            for r in ("single", "ddp")
+        ]
+        for task, values in offline[0]["tasks"].items():
+            assert values["action_mse"] == pytest.approx(
+                offline[1]["tasks"][task]["action_mse"], rel=1e-4
+            )
+
+
+def _without_gauge(name: str, value: torch.Tensor) -> torch.Tensor:
+    """Drop the parameters whose gradient is zero by symmetry, so Adam turns float noise in it
+    into full-size steps: the attention key bias (softmax ignores a constant) and the bias of the
+    conv feeding the spatial softmax. Neither changes any output (compared above)."""
+    if name.endswith("attn.in_proj_bias"):
+        q, _, v = value.chunk(3)
+        return torch.cat([q, v])
+    if name.endswith("net.3.bias"):
+        return value[:0]
+    return value
+
+
+def test_continue_trains_only_the_appended_tasks(demo_root: Path, tmp_path: Path) -> None:
+    from annotate.config import AnnotateConfig
+    from annotate.pipeline import annotate
+
+    shards = tmp_path / "shards"
+    two = tmp_path / "two"
+    for task in ("lift", "stack"):
+        shutil.copytree(demo_root / "demos" / task, two / task)
+    annotate(two, shards, AnnotateConfig(), progress=False)
+    run = _run(shards, tmp_path / "run", tiny_config("sce", steps=3))
+    before = {p.name: p.read_bytes() for p in (run.root / "checkpoints").glob("stage_*.pt")}
+    assert sorted(before) == ["stage_00.pt", "stage_01.pt"]
+    third = tmp_path / "third"
+    shutil.copytree(demo_root / "demos" / "pick-place-can", third / "pick-place-can")
+    annotate(third, shards, AnnotateConfig(), progress=False)
+    continued = train(
+        TrainRequest(shards=shards, out=run.root, config=TrainConfig(), continue_run=True,
+                     progress=False)
+    )
+    plan = Plan.load(continued.plan)
+    assert [s.tasks for s in plan.stages] == [("lift",), ("stack",), ("pick-place-can",)]
+    assert len(plan.stages[2].replay) == 2  # one demo of each earlier task
+    assert continued.completed_stages() == [0, 1, 2]
+    for name, data in before.items():  # earlier stages untouched
+        assert (run.root / "checkpoints" / name).read_bytes() == data
+    with pytest.raises(TrainError, match="nothing to continue"):
+        train(TrainRequest(shards=shards, out=run.root, config=TrainConfig(),
+                           continue_run=True, progress=False))
+
+
+def test_bad_inputs_fail_with_one_line(tmp_path: Path, shards: Path) -> None:
+    result = _cli("--shards", tmp_path / "nope", "--out", tmp_path / "run")
+    assert result.returncode == 1
+    assert "manifest" in result.stderr and str(tmp_path / "nope") in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "stages.json").write_text("{}")
+    result = _cli("--shards", shards, "--out", tmp_path / "run")
+    assert result.returncode == 1 and "already holds a run" in result.stderr
+    result = _cli("--shards", shards, "--out", tmp_path / "x", "--method", "nonsense")
+    assert result.returncode == 1 and "unknown method" in result.stderr
+    result = _cli("--shards", shards, "--out", tmp_path / "y", "--set", "optim.bogus=1")
+    assert result.returncode == 1 and "bogus" in result.stderr

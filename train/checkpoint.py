@@ -1,0 +1,44 @@
+"""Checkpoints: weights plus everything needed to rebuild and use them, written atomically.
+
+A checkpoint holds only tensors, numbers, strings, lists and dicts, so it loads with
+`torch.load(..., weights_only=True)`: opening a shared checkpoint never runs its code.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from train.errors import TrainError
+
+FORMAT = "sce-train-checkpoint"
+VERSION = 1
+
+
+def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with open(tmp, "wb") as handle:
+            torch.save({"format": FORMAT, "version": VERSION, **payload}, handle)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def load_checkpoint(path: Path, device: str | torch.device = "cpu") -> dict[str, Any]:
+    try:
+        data = torch.load(path, map_location=device, weights_only=True)
+    except FileNotFoundError as exc:
+        raise TrainError(f"{path}: checkpoint not found") from exc
+    except Exception as exc:  # torch raises many types for a damaged file
+        raise TrainError(f"{path}: unreadable checkpoint ({type(exc).__name__}: {exc})") from exc
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise TrainError(f"{path}: not an sce-train checkpoint")
+    return data

@@ -1,0 +1,117 @@
+"""`sce-train`: learn the tasks of a shards folder stage by stage (continual learning).
+
+`sce-train --shards S --method M --out RUN_DIR` trains a fresh run; `--resume` finishes an
+interrupted one; `--continue RUN_DIR` trains the tasks appended to the shards since the run
+ended. Under `torchrun --nproc-per-node N` the same command trains data-parallel.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from train.config import METHODS, load_config, override
+from train.errors import TrainError
+from train.trainer import TrainRequest, train
+
+app = typer.Typer(add_completion=False, help=__doc__, no_args_is_help=True)
+
+
+@app.command()
+def main(
+    shards: Annotated[Path, typer.Option(help="Shards folder written by sce-annotate.")],
+    out: Annotated[
+        Path | None,
+        typer.Option(help="Run directory (config, checkpoints, logs, metrics)."),
+    ] = None,
+    method: Annotated[
+        str | None, typer.Option(help=f"Continual-learning method: {', '.join(METHODS)}.")
+    ] = None,
+    config: Annotated[
+        Path | None,
+        typer.Option(help="YAML config (sections data/model/optim, see train/config.py)."),
+    ] = None,
+    stages: Annotated[
+        Path | None,
+        typer.Option(help="YAML list of stages (task ids, or lists of them); default: one task "
+                     "per stage in the manifest's task order."),
+    ] = None,
+    steps_per_stage: Annotated[
+        int | None, typer.Option(help="Optimiser updates per stage, the same for every method.")
+    ] = None,
+    seed: Annotated[
+        int | None, typer.Option(help="Seed of initialisation, replay choice and every batch.")
+    ] = None,
+    resume: Annotated[
+        bool, typer.Option(help="Continue an interrupted run in --out from its last checkpoint.")
+    ] = False,
+    continue_run: Annotated[
+        Path | None,
+        typer.Option("--continue", help="A finished run to extend with the shards' new tasks "
+                     "(starts from its last stage, replays its earlier tasks)."),
+    ] = None,
+    pretrain_shards: Annotated[
+        Path | None,
+        typer.Option(help="Shards of tasks disjoint from the stream to pretrain the backbone on "
+                     "first (a stand-in for a pretrained VLA)."),
+    ] = None,
+    eval_episodes: Annotated[
+        int, typer.Option(help="Closed-loop episodes per seen task after every stage (0: none).")
+    ] = 0,
+    eval_workers: Annotated[
+        int, typer.Option(help="Processes for the closed-loop evaluation.")
+    ] = 1,
+    device: Annotated[
+        str | None, typer.Option(help="auto (GPU when present), cpu or cuda.")
+    ] = None,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="Override one config field: section.field=value "
+                     "(e.g. optim.lr=1e-3, data.chunk=16); repeatable."),
+    ] = None,
+    quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
+) -> None:
+    """Train a stage-by-stage continual-learning run on skill-annotated shards."""
+    try:
+        resolved = load_config(config)
+        flags = list(set_ or [])
+        if method is not None:
+            flags.append(f"method={method}")
+        if seed is not None:
+            flags.append(f"seed={seed}")
+        if steps_per_stage is not None:
+            flags.append(f"optim.steps_per_stage={steps_per_stage}")
+        if device is not None:
+            flags.append(f"device={device}")
+        resolved = override(resolved, flags)
+        target = continue_run or out
+        if target is None:
+            raise TrainError("give --out RUN_DIR (or --continue RUN_DIR)")
+        after = None
+        if eval_episodes > 0:
+            from evaluate.stage_eval import stage_callback
+
+            after = stage_callback(eval_episodes, eval_workers)
+        run = train(
+            TrainRequest(
+                shards=shards,
+                out=target,
+                config=resolved,
+                stages_file=stages,
+                resume=resume,
+                continue_run=continue_run is not None,
+                pretrain_shards=pretrain_shards,
+                after_stage=after,
+                progress=not quiet,
+            )
+        )
+    except TrainError as err:
+        typer.echo(f"sce-train: error: {err}", err=True)
+        raise typer.Exit(1) from err
+    except KeyboardInterrupt:
+        typer.echo("sce-train: interrupted; rerun with --resume to continue", err=True)
+        sys.exit(130)
+    typer.echo(f"run: {run.root}")

@@ -1,0 +1,249 @@
+"""`TrainConfig`: every setting of one `sce-train` run, loadable from YAML, saved in the run.
+
+The YAML file (`--config`) has one section per concern; `--set section.field=value` and the
+dedicated CLI flags override single fields:
+
+```yaml
+method: sce
+data: {chunk: 8, replay_per_task: 5, heldout_per_task: 2}
+model: {hidden: 128, layers: 4, adapter_dim: 32}
+optim: {steps_per_stage: 2000, batch_size: 64, lr: 3.0e-4}
+```
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+from train.errors import TrainError
+
+Method = Literal[
+    "sequential", "er", "task-moe", "sce", "sce-no-csg", "sce-no-teb", "sce-no-eeb", "multitask"
+]
+METHODS: tuple[str, ...] = (
+    "sequential",
+    "er",
+    "task-moe",
+    "sce",
+    "sce-no-csg",
+    "sce-no-teb",
+    "sce-no-eeb",
+    "multitask",
+)
+Trainable = Literal["all", "adapters"]
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """What a stage reads and how samples are cut.
+
+    chunk: H, the action-chunk length (the episode's end is padded and masked).
+    replay_per_task: whole demos kept per earlier task (methods with replay).
+    heldout_per_task: demos per task never trained on (offline metrics, drift analysis).
+    image_size: side the frames are resized to (None: as stored).
+    cameras: cameras the policy sees (None: every camera of the shards).
+    augment_shift: random-shift augmentation in pixels (0: off).
+    cache_frames_mb: decoded frames are kept in memory up to this size.
+    workers: DataLoader worker processes decoding JPEGs (0: in the training process).
+    """
+
+    chunk: int = 8
+    replay_per_task: int = 5
+    heldout_per_task: int = 2
+    image_size: int | None = None
+    cameras: tuple[str, ...] | None = None
+    augment_shift: int = 4
+    cache_frames_mb: int = 2048
+    workers: int = 0
+
+    def __post_init__(self) -> None:
+        if self.chunk < 1:
+            raise TrainError(f"data.chunk must be >= 1, got {self.chunk}")
+        if self.replay_per_task < 0 or self.heldout_per_task < 0:
+            raise TrainError("data.replay_per_task and data.heldout_per_task must be >= 0")
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """The policy's sizes (LeRobot-style configuration; `train/model/` holds the modeling).
+
+    hidden: width of the condition and decoder tokens; layers: decoder blocks.
+    vision_channels: channels of the small CNN; language: "learned" (token embedding) or
+    "frozen" (a sentence-embedding model from `language_path`, never trained).
+    adapter_dim: bottleneck width of every adapter (DETE experts and Task-MoE experts alike).
+    transition_experts: N, the transition expert pool of Eq. (5).
+    flow_steps: Euler steps of the flow-matching sampler at inference.
+    """
+
+    hidden: int = 128
+    layers: int = 4
+    heads: int = 4
+    vision_channels: int = 32
+    language: Literal["learned", "frozen"] = "learned"
+    language_path: Path | None = None
+    adapter_dim: int = 32
+    transition_experts: int = 4
+    flow_steps: int = 10
+
+    def __post_init__(self) -> None:
+        if self.hidden % self.heads:
+            raise TrainError(f"model.hidden ({self.hidden}) must divide by heads ({self.heads})")
+        if self.language == "frozen" and self.language_path is None:
+            raise TrainError("model.language=frozen needs model.language_path (a local folder)")
+
+
+@dataclass(frozen=True)
+class OptimConfig:
+    """The update budget and optimiser, the same for every method.
+
+    steps_per_stage: optimiser updates per stage (multitask: this times the number of stages).
+    skill_weight: lambda of the objective L = L_flow + lambda L_skill (Sec. 3.5).
+    trainable: after the first stage, train "all" parameters or only the "adapters" and heads.
+    checkpoint_every: steps between resumable checkpoints inside a stage.
+    """
+
+    steps_per_stage: int = 2000
+    batch_size: int = 64
+    lr: float = 3e-4
+    weight_decay: float = 1e-4
+    warmup_steps: int = 100
+    skill_weight: float = 0.1
+    trainable: Trainable = "all"
+    grad_clip: float = 1.0
+    checkpoint_every: int = 250
+    log_every: int = 25
+
+    def __post_init__(self) -> None:
+        if self.steps_per_stage < 1 or self.batch_size < 1:
+            raise TrainError("optim.steps_per_stage and optim.batch_size must be >= 1")
+        if self.trainable not in ("all", "adapters"):
+            raise TrainError(f"optim.trainable must be all or adapters, got {self.trainable!r}")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """The resolved settings of a run (saved as RUN_DIR/config.yaml)."""
+
+    method: Method = "sce"
+    seed: int = 0
+    device: str = "auto"
+    threads: int | None = None
+    data: DataConfig = field(default_factory=DataConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise TrainError(f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}")
+
+    def to_json(self) -> dict[str, Any]:
+        return _plain(dataclasses.asdict(self))
+
+    @property
+    def uses_replay(self) -> bool:
+        return self.method not in ("sequential", "multitask")
+
+    @property
+    def uses_dete(self) -> bool:
+        return self.method.startswith("sce")
+
+
+_SECTIONS: dict[str, type] = {"data": DataConfig, "model": ModelConfig, "optim": OptimConfig}
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, tuple | list):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
+
+
+def _coerce(cls: type, name: str, value: Any) -> Any:
+    """Turn YAML/CLI values into the field's type (tuples, paths, numbers from strings)."""
+    hint = {f.name: f.type for f in dataclasses.fields(cls)}[name]
+    text = str(hint)
+    if value is None:
+        return None
+    if "tuple" in text:
+        if isinstance(value, str):
+            value = [v for v in value.split(",") if v]
+        return tuple(str(v) for v in value)
+    if "Path" in text:
+        return Path(value)
+    if isinstance(value, str):
+        if text.startswith("int"):
+            return int(value)
+        if text.startswith("float"):
+            return float(value)
+        if text.startswith("bool"):
+            return value.lower() in ("1", "true", "yes")
+        if "int" in text and value.lower() != "none":
+            return int(value)
+        if value.lower() == "none":
+            return None
+    if text.startswith("float") and isinstance(value, int):
+        return float(value)
+    return value
+
+
+def config_from_dict(data: dict[str, Any]) -> TrainConfig:
+    """Build a config from a nested dict (a YAML document), rejecting unknown keys."""
+    top = {f.name for f in dataclasses.fields(TrainConfig)}
+    unknown = set(data) - top
+    if unknown:
+        raise TrainError(f"unknown config keys: {', '.join(sorted(unknown))}")
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        if key in _SECTIONS:
+            cls = _SECTIONS[key]
+            names = {f.name for f in dataclasses.fields(cls)}
+            bad = set(value or {}) - names
+            if bad:
+                raise TrainError(f"unknown keys in {key}: {', '.join(sorted(bad))}")
+            kwargs[key] = cls(**{k: _coerce(cls, k, v) for k, v in (value or {}).items()})
+        else:
+            kwargs[key] = _coerce(TrainConfig, key, value)
+    return TrainConfig(**kwargs)
+
+
+def override(config: TrainConfig, assignments: list[str]) -> TrainConfig:
+    """Apply `section.field=value` (or `field=value` for top-level fields) overrides."""
+    data = config.to_json()
+    for item in assignments:
+        if "=" not in item:
+            raise TrainError(f"override {item!r} is not of the form key=value")
+        key, raw = item.split("=", 1)
+        value: Any = yaml.safe_load(raw) if raw else None
+        parts = key.split(".")
+        if len(parts) == 1:
+            data[parts[0]] = value
+        elif len(parts) == 2 and parts[0] in _SECTIONS:
+            data.setdefault(parts[0], {})[parts[1]] = value
+        else:
+            raise TrainError(f"unknown config key {key!r}")
+    return config_from_dict(data)
+
+
+def load_config(path: Path | None) -> TrainConfig:
+    """The config of a YAML file (None: the defaults)."""
+    if path is None:
+        return TrainConfig()
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise TrainError(f"{path}: cannot read config: {exc}") from exc
+    if not isinstance(data, dict):
+        raise TrainError(f"{path}: a config must be a mapping")
+    return config_from_dict(data)
+
+
+def dump_config(config: TrainConfig) -> str:
+    return yaml.safe_dump(config.to_json(), sort_keys=False)

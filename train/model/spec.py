@@ -1,0 +1,90 @@
+"""`PolicySpec`: everything needed to rebuild a policy's modules (saved in every checkpoint).
+
+LeRobot-style: configuration here, modeling in `policy.py`. The expert counts are part of the
+spec because they grow stage by stage; a checkpoint's spec rebuilds exactly its shapes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from train.config import ModelConfig, TrainConfig
+
+AdapterKind = Literal["none", "dete", "task-moe"]
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    cameras: tuple[str, ...]
+    image_size: int
+    state_dim: int
+    action_dim: int
+    chunk: int
+    model: ModelConfig
+    adapter: AdapterKind = "none"
+    execution: bool = True
+    transition: bool = True
+    # Experts per growth step (a checkpoint's parameter lists have exactly these chunks).
+    skill_chunks: tuple[int, ...] = ()  # execution experts / skill-head outputs (DETE)
+    task_chunks: tuple[int, ...] = ()  # task experts (Task-MoE)
+
+    @property
+    def skills(self) -> int:
+        return sum(self.skill_chunks)
+
+    @property
+    def tasks(self) -> int:
+        return sum(self.task_chunks)
+
+    @classmethod
+    def for_method(
+        cls,
+        config: TrainConfig,
+        cameras: tuple[str, ...],
+        image_size: int,
+        state_dim: int,
+        action_dim: int,
+    ) -> PolicySpec:
+        adapter: AdapterKind = "none"
+        if config.uses_dete:
+            adapter = "dete"
+        elif config.method == "task-moe":
+            adapter = "task-moe"
+        return cls(
+            cameras=cameras,
+            image_size=image_size,
+            state_dim=state_dim,
+            action_dim=action_dim,
+            chunk=config.data.chunk,
+            model=config.model,
+            adapter=adapter,
+            execution=config.method != "sce-no-eeb",
+            transition=config.method != "sce-no-teb",
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        data = dataclasses.asdict(self)
+        data["cameras"] = list(self.cameras)
+        data["skill_chunks"] = list(self.skill_chunks)
+        data["task_chunks"] = list(self.task_chunks)
+        model = data["model"]
+        model["language_path"] = str(model["language_path"]) if model["language_path"] else None
+        return data
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> PolicySpec:
+        from pathlib import Path
+
+        model = dict(data["model"])
+        if model.get("language_path"):
+            model["language_path"] = Path(model["language_path"])
+        fields = {
+            **data,
+            "cameras": tuple(data["cameras"]),
+            "skill_chunks": tuple(int(n) for n in data["skill_chunks"]),
+            "task_chunks": tuple(int(n) for n in data["task_chunks"]),
+            "model": ModelConfig(**model),
+        }
+        return cls(**fields)

@@ -1,0 +1,51 @@
+"""State and action normalisation from the data a stage may read (and nothing later)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from train.shard_reader import Episode
+
+# Nearly constant dimensions (a quaternion held fixed) would otherwise be blown up to noise.
+MIN_STD = 1e-2
+
+
+@dataclass(frozen=True)
+class Normalizer:
+    state_mean: np.ndarray
+    state_std: np.ndarray
+    action_mean: np.ndarray
+    action_std: np.ndarray
+
+    @classmethod
+    def from_episodes(cls, episodes: list[Episode]) -> Normalizer:
+        state = np.concatenate([e.state for e in episodes]).astype(np.float64)
+        action = np.concatenate([e.action for e in episodes]).astype(np.float64)
+        return cls(
+            state_mean=state.mean(0).astype(np.float32),
+            state_std=np.maximum(state.std(0), MIN_STD).astype(np.float32),
+            action_mean=action.mean(0).astype(np.float32),
+            action_std=np.maximum(action.std(0), MIN_STD).astype(np.float32),
+        )
+
+    def state(self, state: np.ndarray) -> np.ndarray:
+        return ((state - self.state_mean) / self.state_std).astype(np.float32)
+
+    def action(self, action: np.ndarray) -> np.ndarray:
+        return ((action - self.action_mean) / self.action_std).astype(np.float32)
+
+    def unnormalize_action(self, action: np.ndarray) -> np.ndarray:
+        return (action * self.action_std + self.action_mean).astype(np.float32)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            k: getattr(self, k).tolist()
+            for k in ("state_mean", "state_std", "action_mean", "action_std")
+        }
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> Normalizer:
+        return cls(**{k: np.asarray(v, np.float32) for k, v in data.items()})
