@@ -4,10 +4,12 @@
 setup:
 	@scripts/setup.sh
 
-# The main job on the embedded default: record simulated demos, annotate them into shards.
+# The main job on the embedded default (params.yaml): the DVC pipeline record -> annotate ->
+# train (sequential, er, sce) -> evaluate -> report, then the comparison table.
 demo: setup
-	.venv/bin/sce-sim record --tasks lift,stack,pick-place-can --demos-per-task 3 --format hdf5 --out data/demos
-	.venv/bin/sce-annotate data/demos --out data/shards --preview data/previews
+	PATH="$(CURDIR)/.venv/bin:$$PATH" .venv/bin/dvc repro
+	@cat data/report/results.md
+	@echo "report: $(CURDIR)/data/report/results.md (plots: data/runs/*/plots/)"
 
 test: setup
 	.venv/bin/python -m pytest

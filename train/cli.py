@@ -34,6 +34,11 @@ def main(
         Path | None,
         typer.Option(help="YAML config (sections data/model/optim, see train/config.py)."),
     ] = None,
+    config_section: Annotated[
+        str | None,
+        typer.Option(help="Read the config from this top-level key of --config (e.g. `train` "
+                     "in DVC's params.yaml)."),
+    ] = None,
     stages: Annotated[
         Path | None,
         typer.Option(help="YAML list of stages (task ids, or lists of them); default: one task "
@@ -76,7 +81,7 @@ def main(
 ) -> None:
     """Train a stage-by-stage continual-learning run on skill-annotated shards."""
     try:
-        resolved = load_config(config)
+        resolved = load_config(config, config_section)
         flags = list(set_ or [])
         if method is not None:
             flags.append(f"method={method}")
@@ -115,3 +120,7 @@ def main(
         typer.echo("sce-train: interrupted; rerun with --resume to continue", err=True)
         sys.exit(130)
     typer.echo(f"run: {run.root}")
+
+
+if __name__ == "__main__":
+    app()

@@ -232,17 +232,25 @@ def override(config: TrainConfig, assignments: list[str]) -> TrainConfig:
     return config_from_dict(data)
 
 
-def load_config(path: Path | None) -> TrainConfig:
-    """The config of a YAML file (None: the defaults)."""
+def load_config(path: Path | None, section: str | None = None) -> TrainConfig:
+    """The config of a YAML file (None: the defaults); `section` picks one top-level key, so
+    DVC's `params.yaml` can hold the trainer's config beside the other stages' settings."""
     if path is None:
         return TrainConfig()
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
     except (OSError, yaml.YAMLError) as exc:
         raise TrainError(f"{path}: cannot read config: {exc}") from exc
+    if section is not None:
+        if not isinstance(data, dict) or not isinstance(data.get(section), dict):
+            raise TrainError(f"{path}: no mapping {section!r} in the config file")
+        data = data[section]
     if not isinstance(data, dict):
         raise TrainError(f"{path}: a config must be a mapping")
-    return config_from_dict(data)
+    try:
+        return config_from_dict(data)
+    except TrainError as exc:
+        raise TrainError(f"{path}: {exc}") from exc
 
 
 def dump_config(config: TrainConfig) -> str:

@@ -213,3 +213,25 @@ def test_bad_inputs_fail_with_one_line(tmp_path: Path, shards: Path) -> None:
     assert result.returncode == 1 and "unknown method" in result.stderr
     result = _cli("--shards", shards, "--out", tmp_path / "y", "--set", "optim.bogus=1")
     assert result.returncode == 1 and "bogus" in result.stderr
+
+
+def test_pretraining_on_disjoint_tasks_starts_the_stream_from_its_backbone(
+    demo_root: Path, shards: Path, tmp_path: Path
+) -> None:
+    from annotate.config import AnnotateConfig
+    from annotate.pipeline import annotate
+
+    for name, tasks in (("pre", ("pick-place-can",)), ("stream", ("lift", "stack"))):
+        folder = tmp_path / f"{name}-demos"
+        for task in tasks:
+            shutil.copytree(demo_root / "demos" / task, folder / task)
+        annotate(folder, tmp_path / name, AnnotateConfig(), progress=False)
+    run = _run(tmp_path / "stream", tmp_path / "run", tiny_config("sce", steps=3),
+               pretrain_shards=tmp_path / "pre")
+    pre = torch.load(run.pretrain, weights_only=True)
+    assert pre["pretrain_tasks"] == ["pick-place-can"]
+    assert not [k for k in pre["model"] if k.startswith(("adapters.", "skill_head."))]
+    assert Plan.load(run.plan).pretrain is not None
+    assert run.completed_stages() == [0, 1]
+    with pytest.raises(TrainError, match="overlap"):
+        _run(shards, tmp_path / "bad", tiny_config("sce", steps=3), pretrain_shards=shards)

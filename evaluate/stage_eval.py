@@ -1,0 +1,314 @@
+"""Evaluate a run stage by stage: R[t, :] for each stage, then R and the metrics.
+
+Layout written under RUN_DIR (see `evaluate.run_dir`):
+
+    eval/stage_XX/settings.json        what decides an episode's result (exec steps, loader)
+    eval/stage_XX/<task>.jsonl         one line per finished episode, appended and fsynced
+    eval/stage_XX/states/<task>/ep_NNNN.npz   sim states along each episode (--drift)
+    eval/stage_XX/videos/<task>_ep_NNNN.mp4   the first episodes of each task (--video)
+    eval/stage_XX/summary.json         the stage's success rates, written atomically at the end
+    metrics.json                       R, the four metrics, per-task values, episodes, seeds
+
+A killed evaluation resumes where it stopped: finished episodes are read back and only the
+missing ones run. Episode i of a task always starts from `eval_seed(task, i)`, so the result is
+the one an uninterrupted evaluation gives.
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from evaluate.errors import EvaluateError
+from evaluate.metrics import continual_metrics
+from evaluate.policy import DEFAULT_LOADER, ChunkPolicy, PolicyFactory
+from evaluate.pool import EpisodeJob, EpisodeResult, run_jobs
+from evaluate.run_dir import METRICS, RunInfo, load_run
+from evaluate.seeds import eval_seed
+from evaluate.store import append_json_line, read_json, read_json_lines, write_json_atomic
+
+Progress = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class EvalSettings:
+    """How to evaluate. episodes: per task (the paper uses 50); workers: processes;
+    exec_steps: k actions per chunk (None = the whole chunk H); video_episodes: the first n
+    episodes of each task are filmed; save_states: keep every episode's sim states (anchors);
+    device: where the policy runs; loader: `module:callable` that loads a stage's policy;
+    threads: torch threads per process while the policy runs (see `evaluate.threads`)."""
+
+    episodes: int = 20
+    workers: int = 1
+    exec_steps: int | None = None
+    video_episodes: int = 0
+    save_states: bool = False
+    device: str = "cpu"
+    loader: str = DEFAULT_LOADER
+    threads: int | None = 1
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1:
+            raise EvaluateError(f"episodes must be >= 1, got {self.episodes}")
+        if self.exec_steps is not None and self.exec_steps < 1:
+            raise EvaluateError(f"exec steps must be >= 1, got {self.exec_steps}")
+        if self.video_episodes < 0:
+            raise EvaluateError(f"video episodes must be >= 0, got {self.video_episodes}")
+
+    def identity(self) -> dict[str, Any]:
+        """The settings an episode's result depends on; a resume must match them."""
+        return {"exec_steps": self.exec_steps, "loader": self.loader}
+
+
+@dataclass(frozen=True)
+class TaskResult:
+    """A task's episodes at one stage. seeds: the initial-state seed of each episode."""
+
+    task: str
+    successes: int
+    episodes: int
+    seeds: tuple[int, ...]
+    mean_steps: float
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / self.episodes
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "successes": self.successes,
+            "episodes": self.episodes,
+            "success_rate": self.success_rate,
+            "mean_steps": self.mean_steps,
+            "seeds": list(self.seeds),
+        }
+
+
+@dataclass(frozen=True)
+class StageResult:
+    stage: int
+    tasks: tuple[TaskResult, ...]
+
+    def rate(self, task: str) -> float:
+        for result in self.tasks:
+            if result.task == task:
+                return result.success_rate
+        raise KeyError(task)
+
+
+def _task_result(task: str, results: Sequence[EpisodeResult]) -> TaskResult:
+    return TaskResult(
+        task=task,
+        successes=sum(r.success for r in results),
+        episodes=len(results),
+        seeds=tuple(r.seed for r in results),
+        mean_steps=float(np.mean([r.steps for r in results])),
+    )
+
+
+def _check_settings(folder: Path, settings: EvalSettings, restart: bool) -> None:
+    path = folder / "settings.json"
+    if restart and folder.exists():
+        for stale in [*folder.glob("*.jsonl"), folder / "summary.json"]:
+            stale.unlink(missing_ok=True)
+        for stale_dir in (folder / "states", folder / "videos"):
+            shutil.rmtree(stale_dir, ignore_errors=True)
+    elif path.exists():
+        previous = read_json(path)
+        if previous != settings.identity():
+            raise EvaluateError(
+                f"{folder} was evaluated with {previous}, not {settings.identity()}; "
+                "pass --restart to evaluate this stage again from scratch"
+            )
+    write_json_atomic(path, settings.identity())
+
+
+def _stored(folder: Path, task: str) -> dict[int, EpisodeResult]:
+    done: dict[int, EpisodeResult] = {}
+    for record in read_json_lines(folder / f"{task}.jsonl"):
+        result = EpisodeResult.from_json(record)
+        done.setdefault(result.episode, result)
+    return done
+
+
+def evaluate_stage(
+    run_dir: Path,
+    stage: int,
+    settings: EvalSettings | None = None,
+    *,
+    restart: bool = False,
+    policy: ChunkPolicy | None = None,
+    progress: Progress | None = None,
+) -> StageResult:
+    """Evaluate stage `stage`'s checkpoint on every task seen up to it (resumable).
+
+    policy: an already loaded policy of this stage, used instead of loading the checkpoint when
+    the episodes run in this process (workers <= 1), e.g. by the trainer right after a stage.
+    """
+    settings = settings or EvalSettings()
+    run = load_run(run_dir)
+    if not 0 <= stage < len(run.stages):
+        raise EvaluateError(f"{run_dir}: no stage {stage} (the run has {len(run.stages)})")
+    folder = run.eval_dir(stage)
+    folder.mkdir(parents=True, exist_ok=True)
+    _check_settings(folder, settings, restart)
+    tasks = run.tasks_seen(stage)
+    done = {task: _stored(folder, task) for task in tasks}
+    jobs = [
+        EpisodeJob(
+            task=task,
+            episode=episode,
+            seed=eval_seed(task, episode),
+            exec_steps=settings.exec_steps,
+            states=folder / "states" / task / f"ep_{episode:04d}.npz"
+            if settings.save_states
+            else None,
+            video=folder / "videos" / f"{task}_ep_{episode:04d}.mp4"
+            if episode < settings.video_episodes
+            else None,
+        )
+        for task in tasks
+        for episode in range(settings.episodes)
+        if episode not in done[task]
+    ]
+    factory = PolicyFactory(run_dir, stage, settings.device, settings.loader)
+    if progress and jobs:
+        progress(f"stage {stage}: {len(jobs)} episodes to run over {len(tasks)} task(s)")
+    for result in run_jobs(
+        factory, jobs, settings.workers, policy=policy, threads=settings.threads
+    ):
+        append_json_line(folder / f"{result.task}.jsonl", result.to_json())
+        done[result.task][result.episode] = result
+        if progress:
+            outcome = "success" if result.success else "failure"
+            progress(f"stage {stage} {result.task} episode {result.episode}: {outcome}")
+    stage_result = StageResult(
+        stage,
+        tuple(
+            _task_result(task, [done[task][e] for e in range(settings.episodes)])
+            for task in tasks
+        ),
+    )
+    write_json_atomic(
+        folder / "summary.json",
+        {
+            "stage": stage,
+            "checkpoint": str(run.checkpoint(stage)),
+            "settings": settings.identity(),
+            "episodes": settings.episodes,
+            "tasks": {r.task: r.to_json() for r in stage_result.tasks},
+        },
+    )
+    return stage_result
+
+
+def success_matrix(
+    run: RunInfo, results: Sequence[StageResult]
+) -> tuple[np.ndarray, list[str], list[int]]:
+    """R (stages, tasks) with NaN before a task's introduction; the task order; and each
+    task's introduction stage. `results` are consecutive stages from stage 0."""
+    tasks = [t for t in run.tasks if t in run.tasks_seen(len(results) - 1)]
+    introduced = [run.introduced()[t] for t in tasks]
+    matrix = np.full((len(results), len(tasks)), np.nan)
+    for row, result in enumerate(results):
+        for column, task in enumerate(tasks):
+            if introduced[column] <= row:
+                matrix[row, column] = result.rate(task)
+    return matrix, tasks, introduced
+
+
+def _nullable(matrix: np.ndarray) -> list[list[float | None]]:
+    return [[None if np.isnan(v) else float(v) for v in row] for row in matrix]
+
+
+def metrics_document(
+    run: RunInfo, results: Sequence[StageResult], settings: EvalSettings
+) -> dict[str, Any]:
+    """The content of metrics.json for consecutive stage results from stage 0."""
+    matrix, tasks, introduced = success_matrix(run, results)
+    metrics = continual_metrics(matrix, introduced, tasks)
+    last = results[-1]
+    return {
+        "method": run.method,
+        "seed": run.seed,
+        "complete": len(results) == len(run.stages),
+        "stages": [{"index": s.index, "tasks": list(s.tasks)} for s in run.stages[: len(results)]],
+        "tasks": tasks,
+        "introduced": introduced,
+        "R": _nullable(matrix),
+        "metrics": metrics.as_dict(),
+        "per_task": {
+            t.task: {"stage": t.stage, "fwt": t.fwt, "nbt": t.nbt, "auc": t.auc, "final": t.final}
+            for t in metrics.per_task
+        },
+        "episodes": settings.episodes,
+        "exec_steps": settings.exec_steps,
+        "seeds": {r.task: list(r.seeds) for r in last.tasks},
+    }
+
+
+def evaluate_run(
+    run_dir: Path,
+    settings: EvalSettings | None = None,
+    *,
+    restart: bool = False,
+    progress: Progress | None = None,
+) -> dict[str, Any]:
+    """Evaluate every finished stage (resumable), then write RUN_DIR/metrics.json.
+
+    Stages are evaluated in order up to the first one without a checkpoint; a run still
+    training gives the metrics of its prefix with "complete": false.
+    """
+    settings = settings or EvalSettings()
+    run = load_run(run_dir)
+    finished = run.finished_stages()
+    consecutive = [s for position, s in enumerate(finished) if s == position]
+    if not consecutive:
+        raise EvaluateError(f"{run_dir}: no checkpoint yet ({run.checkpoint(0)} is missing)")
+    results = [
+        evaluate_stage(run_dir, stage, settings, restart=restart, progress=progress)
+        for stage in consecutive
+    ]
+    document = metrics_document(run, results, settings)
+    write_json_atomic(run_dir / METRICS, document)
+    return document
+
+
+@dataclass(frozen=True)
+class AfterStage:
+    """The trainer's after-stage hook: evaluate the stage just finished (its checkpoint is on
+    disk), then refresh RUN_DIR/metrics.json over the stages so far. Earlier stages' episodes
+    are already stored, so only the new stage runs. `run` is the run directory or any object
+    with a `root` path (the trainer's `RunDir`)."""
+
+    settings: EvalSettings
+    report: Progress | None = print
+
+    def __call__(self, run: Any, stage: int) -> None:
+        run_dir = Path(getattr(run, "root", run))
+        result = evaluate_stage(run_dir, stage, self.settings)
+        document = evaluate_run(run_dir, self.settings)
+        if self.report is not None:
+            rates = ", ".join(f"{r.task} {100 * r.success_rate:.0f} %" for r in result.tasks)
+            self.report(f"stage {stage} closed-loop success: {rates}")
+            if document["complete"]:
+                values = ", ".join(
+                    f"{k} {'–' if v is None else f'{100 * v:.1f}'}"
+                    for k, v in document["metrics"].items()
+                )
+                self.report(f"metrics: {values} -> {run_dir / METRICS}")
+
+
+def stage_callback(
+    episodes: int, workers: int = 1, exec_steps: int | None = None, device: str = "cpu"
+) -> AfterStage:
+    """What `sce-train --eval-episodes N --eval-workers W` calls after every stage (the
+    episodes of earlier stages are reused, so the whole run costs one evaluation per stage)."""
+    return AfterStage(
+        EvalSettings(episodes=episodes, workers=workers, exec_steps=exec_steps, device=device)
+    )

@@ -1,0 +1,46 @@
+# The embedded default profile: the README's main job (`make demo` = `dvc repro`), sized to
+# finish within 30 minutes on 2 CPU cores from a fresh machine. docs/RESULTS.md names the full
+# profile (params-full.yaml) and what it measured. `dvc exp run -S train.optim.steps_per_stage=800`
+# sweeps a value; `dvc params diff` shows what changed.
+
+record:
+  tasks: lift,stack,pick-place-can   # one stage per task, in this order
+  demos_per_task: 8
+  image_size: 64                     # 64 px trains ~2x faster than 84 px on the CPU
+  cameras: agentview,eye_in_hand
+  format: hdf5
+  seed: 0
+
+annotate:
+  workers: 1
+
+# A TrainConfig (train/config.py), read by `sce-train --config params.yaml --config-section train`;
+# method and seed come from the matrix below.
+train:
+  threads: 2
+  data:
+    chunk: 8
+    replay_per_task: 5
+    heldout_per_task: 1
+    augment_shift: 4
+  model:
+    hidden: 64
+    layers: 2
+    heads: 4
+    vision_channels: 16
+    adapter_dim: 16
+    transition_experts: 4
+  optim:
+    steps_per_stage: 400
+    batch_size: 32
+    lr: 0.001
+    warmup_steps: 50
+    skill_weight: 0.1
+    checkpoint_every: 200
+
+evaluate:
+  episodes: 4        # per task and stage; the paper uses 50 (20 gives about +-20 % CI)
+  workers: 2
+
+methods: [sequential, er, sce]
+seeds: [0]

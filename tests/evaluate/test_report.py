@@ -1,0 +1,65 @@
+"""`sce-report`: the paper's table, grouped by method, mean ± std over seeds."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from evaluate.cli import report_app
+from evaluate.errors import EvaluateError
+from evaluate.report import format_cell, report
+from tests.evaluate.helpers import make_run
+
+
+def _evaluated(root: Path, name: str, method: str, seed: int, metrics: dict[str, float | None],
+               via_config: bool = False) -> Path:
+    run = make_run(root / name, [["lift"], ["stack"]], method=None if via_config else method,
+                   seed=seed)
+    if via_config:
+        (run / "config.yaml").write_text(f"method: {method}\nseed: {seed}\nlr: 0.001\n")
+    (run / "metrics.json").write_text(json.dumps({"metrics": metrics, "complete": True}))
+    return run
+
+
+def test_cells_are_percentages_with_one_decimal() -> None:
+    assert format_cell([0.834]) == "83.4"
+    assert format_cell([0.8, 0.9]) == "85.0 ± 7.1"  # sample std of 80 and 90
+    assert format_cell([-0.063]) == "-6.3"
+    assert format_cell([None]) == "–" and format_cell([0.5, None]) == "–"
+
+
+def test_table_groups_runs_by_method(tmp_path: Path) -> None:
+    runs = [
+        _evaluated(tmp_path, "seq-0", "sequential", 0,
+                   {"fwt": 0.567, "nbt": 0.5, "auc": 0.272, "final_sr": 0.067}),
+        _evaluated(tmp_path, "sce-0", "sce", 0,
+                   {"fwt": 0.8, "nbt": 0.0, "auc": 0.8, "final_sr": 0.8}, via_config=True),
+        _evaluated(tmp_path, "sce-1", "sce", 1,
+                   {"fwt": 0.9, "nbt": 0.02, "auc": 0.85, "final_sr": 0.9}),
+        _evaluated(tmp_path, "multi", "multitask", 0,
+                   {"fwt": None, "nbt": None, "auc": None, "final_sr": 0.7}),
+    ]
+    table = report(runs)
+    lines = table.splitlines()
+    assert lines[0] == "| Method | FWT ↑ | NBT ↓ | AUC ↑ | Final SR ↑ |"
+    assert lines[1] == "| --- | ---: | ---: | ---: | ---: |"
+    assert lines[2] == "| sequential | 56.7 | 50.0 | 27.2 | 6.7 |"
+    assert lines[3] == "| sce | 85.0 ± 7.1 | 1.0 ± 1.4 | 82.5 ± 3.5 | 85.0 ± 7.1 |"
+    assert lines[4] == "| multitask | – | – | – | 70.0 |"
+    assert "sce: 2 run(s) (seeds 0, 1)" in table
+
+    out = tmp_path / "table.md"
+    result = CliRunner().invoke(report_app, [*map(str, runs), "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert out.read_text() == table and result.output == table
+
+
+def test_a_run_without_metrics_is_an_error(tmp_path: Path) -> None:
+    run = make_run(tmp_path / "run", [["lift"]])
+    with pytest.raises(EvaluateError, match="sce-eval"):
+        report([run])
+    result = CliRunner().invoke(report_app, [str(run)])
+    assert result.exit_code == 1 and "sce-report: error:" in result.output
