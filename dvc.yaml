@@ -20,11 +20,11 @@ stages:
       method: ${methods}
       seed: ${seeds}
     cmd: >-
-      sce-train --shards data/shards --method ${item.method} --seed ${item.seed}
-      --config params.yaml --config-section train --out data/runs/${item.method}-s${item.seed}
-      --quiet
+      sce-train --shards data/shards --tasks ${record.tasks} --method ${item.method}
+      --seed ${item.seed} --config params.yaml --config-section train
+      --out data/runs/${item.method}-s${item.seed} --quiet
     deps: [data/shards]
-    params: [train]
+    params: [train, record.tasks]
     outs:
       - data/runs/${item.method}-s${item.seed}/checkpoints
       - data/runs/${item.method}-s${item.seed}/offline
@@ -46,6 +46,7 @@ stages:
     params: [evaluate]
     outs:
       - data/runs/${item.method}-s${item.seed}/eval
+    plots:
       - data/runs/${item.method}-s${item.seed}/plots
     metrics:
       - data/runs/${item.method}-s${item.seed}/metrics.json

@@ -4,7 +4,7 @@
 # sweeps a value; `dvc params diff` shows what changed.
 
 record:
-  tasks: lift,stack,pick-place-can   # one stage per task, in this order
+  tasks: lift,stack,pick-place-can   # recorded, and learned one stage per task in this order
   demos_per_task: 8
   image_size: 64                     # 64 px trains ~2x faster than 84 px on the CPU
   cameras: agentview,eye_in_hand
@@ -31,7 +31,7 @@ train:
     adapter_dim: 16
     transition_experts: 4
   optim:
-    steps_per_stage: 400
+    steps_per_stage: 1000
     batch_size: 32
     lr: 0.001
     warmup_steps: 50
@@ -39,7 +39,7 @@ train:
     checkpoint_every: 200
 
 evaluate:
-  episodes: 4        # per task and stage; the paper uses 50 (20 gives about +-20 % CI)
+  episodes: 5        # per task and stage; the paper uses 50 (20 gives about +-20 % CI)
   workers: 2
 
 methods: [sequential, er, sce]

@@ -77,7 +77,7 @@ def bare_step(method: str, steps: int, batch: int, threads: int, image_size: int
     images = torch.rand(n, 2, 3, image_size, image_size)
     state, actions = torch.randn(n, 15), torch.randn(n, cfg.data.chunk, 7)
     skills = torch.randint(0, 3, (n,))
-    optimizer = torch.optim.AdamW(policy.parameters(), lr=3e-4)
+    optimizer = torch.optim.AdamW(policy.parameters(), lr=3e-4, foreach=True)
     gen = torch.Generator().manual_seed(0)
     start = time.perf_counter()
     for _ in range(steps):

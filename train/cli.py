@@ -44,6 +44,11 @@ def main(
         typer.Option(help="YAML list of stages (task ids, or lists of them); default: one task "
                      "per stage in the manifest's task order."),
     ] = None,
+    tasks: Annotated[
+        str | None,
+        typer.Option(help="Comma-separated task ids, one stage each in this order (instead of "
+                     "--stages)."),
+    ] = None,
     steps_per_stage: Annotated[
         int | None, typer.Option(help="Optimiser updates per stage, the same for every method.")
     ] = None,
@@ -95,6 +100,8 @@ def main(
         target = continue_run or out
         if target is None:
             raise TrainError("give --out RUN_DIR (or --continue RUN_DIR)")
+        if tasks is not None and stages is not None:
+            raise TrainError("give --tasks or --stages, not both")
         after = None
         if eval_episodes > 0:
             from evaluate.stage_eval import stage_callback
@@ -106,6 +113,7 @@ def main(
                 out=target,
                 config=resolved,
                 stages_file=stages,
+                stage_tasks=[t for t in tasks.split(",") if t] if tasks else None,
                 resume=resume,
                 continue_run=continue_run is not None,
                 pretrain_shards=pretrain_shards,

@@ -50,6 +50,7 @@ class TrainRequest:
     out: Path
     config: TrainConfig
     stages_file: Path | None = None
+    stage_tasks: list[str] | None = None  # one stage per task, in this order
     resume: bool = False
     continue_run: bool = False
     pretrain_shards: Path | None = None
@@ -70,17 +71,22 @@ class RunState:
 # -- plan ---------------------------------------------------------------------------------
 
 
-def _groups(index: ShardIndex, config: TrainConfig, stages_file: Path | None) -> list[list[str]]:
-    if stages_file is not None:
-        groups = read_stages_file(stages_file)
-        return [[t for g in groups for t in g]] if config.method == "multitask" else groups
-    return default_groups(index, config.method == "multitask")
+def _groups(request: TrainRequest, index: ShardIndex) -> list[list[str]]:
+    multitask = request.config.method == "multitask"
+    groups: list[list[str]] | None = None
+    if request.stages_file is not None:
+        groups = read_stages_file(request.stages_file)
+    elif request.stage_tasks:
+        groups = [[t] for t in request.stage_tasks]
+    if groups is None:
+        return default_groups(index, multitask)
+    return [[t for g in groups for t in g]] if multitask else groups
 
 
 def _make_plan(request: TrainRequest, index: ShardIndex, previous: Plan | None) -> Plan:
     config = request.config
     replay = config.data.replay_per_task if config.uses_replay else 0
-    groups = _groups(index, config, request.stages_file)
+    groups = _groups(request, index)
     done: list[Stage] = []
     if previous is not None:
         done = previous.stages
@@ -186,8 +192,10 @@ def _train_stage(
     state.normalizer = normalizer
     policy = state.policy
     params = _trainable(policy, config, stage)
+    # foreach: one fused update over all tensors; DETE's many small expert tensors made the
+    # per-tensor loop a visible part of a CPU step.
     optimizer = torch.optim.AdamW(
-        params, lr=config.optim.lr, weight_decay=config.optim.weight_decay
+        params, lr=config.optim.lr, weight_decay=config.optim.weight_decay, foreach=True
     )
     start = 0
     if request.resume and run.last.exists():

@@ -235,3 +235,11 @@ def test_pretraining_on_disjoint_tasks_starts_the_stream_from_its_backbone(
     assert run.completed_stages() == [0, 1]
     with pytest.raises(TrainError, match="overlap"):
         _run(shards, tmp_path / "bad", tiny_config("sce", steps=3), pretrain_shards=shards)
+
+
+def test_tasks_flag_orders_the_stages(shards: Path, tmp_path: Path) -> None:
+    run = train(TrainRequest(shards=shards, out=tmp_path / "ordered", progress=False,
+                             config=tiny_config("er", steps=1),
+                             stage_tasks=["stack", "pick-place-can", "lift"]))
+    assert [s.tasks for s in Plan.load(run.plan).stages] == [
+        ("stack",), ("pick-place-can",), ("lift",)]

@@ -18,9 +18,10 @@ def _chunks(params: nn.ParameterList, dim: int) -> torch.Tensor:
 
 
 class ExpertPool(nn.Module):
-    """K bottleneck adapters y -> up(gelu(down(y))), stored stacked per growth chunk.
+    """K bottleneck adapters y -> up(relu(down(y))), stored stacked per growth chunk.
 
-    The up projection starts at zero, so a new expert adds nothing until it is trained.
+    The up projection starts at zero, so a new expert adds nothing until it is trained. ReLU,
+    not GELU: the exact GELU was a tenth of a CPU training step across the adapters.
     """
 
     def __init__(self, dim: int, bottleneck: int, experts: int = 0) -> None:
@@ -57,21 +58,48 @@ class ExpertPool(nn.Module):
             store.append(param)
         return new
 
+    def _locate(self, expert: int) -> tuple[int, int]:
+        for chunk, param in enumerate(self.down):
+            if expert < param.shape[0]:
+                return chunk, expert
+            expert -= param.shape[0]
+        raise IndexError(f"no expert {expert}")
+
+    def one(self, y: torch.Tensor, expert: int) -> torch.Tensor:
+        """Expert `expert` on every row of y (..., d)."""
+        c, i = self._locate(expert)
+        hidden = F.relu(y @ self.down[c][i] + self.down_bias[c][i])
+        return hidden @ self.up[c][i] + self.up_bias[c][i]
+
     def routed(self, y: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
-        """Hard routing: sample b goes through expert index[b] only. y (B, T, d)."""
-        down = _chunks(self.down, 0)[index]
-        hidden = F.gelu(torch.bmm(y, down) + _chunks(self.down_bias, 0)[index].unsqueeze(1))
-        up = _chunks(self.up, 0)[index]
-        return torch.bmm(hidden, up) + _chunks(self.up_bias, 0)[index].unsqueeze(1)
+        """Hard routing: sample b goes through expert index[b] only. y (B, T, d).
+
+        One plain matmul pair per expert present in the batch: cheaper on a CPU than
+        gathering a weight copy per sample, and an expert's output for its rows never depends
+        on how many other experts exist.
+        """
+        experts = torch.unique(index).tolist()
+        if len(experts) == 1:
+            return self.one(y, experts[0])
+        out = y.new_zeros(y.shape)
+        for expert in experts:
+            rows = (index == expert).nonzero(as_tuple=True)[0]
+            out = out.index_copy(0, rows, self.one(y.index_select(0, rows), expert))
+        return out
 
     def mixture(self, y: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
-        """Soft routing: sum_j weights[b, j] * G_j(y_b). y (B, T, d), weights (B, N)."""
-        down, up = _chunks(self.down, 0), _chunks(self.up, 0)
-        hidden = torch.einsum("btd,ndr->bntr", y, down) + _chunks(self.down_bias, 0)[None, :, None]
-        hidden = F.gelu(hidden)
-        # Mixing before the up projection is exact (it is linear) and N times cheaper.
-        mixed = torch.einsum("bntr,bn->bntr", hidden, weights)
-        out = torch.einsum("bntr,nrd->btd", mixed, up)
+        """Soft routing: sum_j weights[b, j] * G_j(y_b). y (B, T, d), weights (B, N).
+
+        The N experts run as one wide adapter (their down projections side by side), and each
+        expert's hidden units are scaled by its weight before the shared up projection: the
+        same sum, as two large matmuls instead of N small ones.
+        """
+        down, up = _chunks(self.down, 0), _chunks(self.up, 0)  # (N, d, r), (N, r, d)
+        experts, _, rank = down.shape
+        wide_down = down.permute(1, 0, 2).reshape(self.dim, experts * rank)
+        hidden = F.relu(y @ wide_down + _chunks(self.down_bias, 0).reshape(-1))
+        scale = weights.repeat_interleave(rank, dim=1).unsqueeze(1)  # (B, 1, N*r)
+        out = (hidden * scale) @ up.reshape(experts * rank, self.dim)
         return out + (weights @ _chunks(self.up_bias, 0)).unsqueeze(1)
 
 

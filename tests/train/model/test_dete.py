@@ -27,7 +27,7 @@ def _pool(experts: int) -> ExpertPool:
 def _naive(pool: ExpertPool, y: torch.Tensor, k: int) -> torch.Tensor:
     down = torch.cat(list(pool.down))[k]
     up = torch.cat(list(pool.up))[k]
-    hidden = F.gelu(y @ down + torch.cat(list(pool.down_bias))[k])
+    hidden = F.relu(y @ down + torch.cat(list(pool.down_bias))[k])
     return hidden @ up + torch.cat(list(pool.up_bias))[k]
 
 
