@@ -1,6 +1,6 @@
 # The embedded default profile: the README's main job (`make demo` = `dvc repro`), sized to
-# finish within 30 minutes on 2 CPU cores from a fresh machine. docs/RESULTS.md names the full
-# profile (params-full.yaml) and what it measured. `dvc exp run -S train.optim.steps_per_stage=800`
+# finish within 30 minutes on 2 CPU cores from a fresh machine. The full profile is
+# params-full.yaml (docs/RESULTS.md). `dvc exp run -S train.optim.steps_per_stage=800`
 # sweeps a value; `dvc params diff` shows what changed.
 
 record:
@@ -36,6 +36,7 @@ train:
     lr: 0.001
     warmup_steps: 50
     skill_weight: 0.1
+    trainable: adapters   # after stage 1, adapter methods train adapters + skill head only (docs/TRAINING.md)
     checkpoint_every: 200
 
 evaluate:

@@ -113,7 +113,7 @@ class OptimConfig:
     weight_decay: float = 1e-4
     warmup_steps: int = 100
     skill_weight: float = 0.1
-    trainable: Trainable = "all"
+    trainable: Trainable = "adapters"
     grad_clip: float = 1.0
     checkpoint_every: int = 250
     log_every: int = 25

@@ -243,3 +243,26 @@ def test_tasks_flag_orders_the_stages(shards: Path, tmp_path: Path) -> None:
                              stage_tasks=["stack", "pick-place-can", "lift"]))
     assert [s.tasks for s in Plan.load(run.plan).stages] == [
         ("stack",), ("pick-place-can",), ("lift",)]
+
+
+def test_eval_episodes_evaluates_in_closed_loop_after_every_stage(
+    shards: Path, tmp_path: Path
+) -> None:
+    config = tmp_path / "tiny.yaml"
+    config.write_text(dump_config(tiny_config("sce", steps=2)))
+    result = _cli("--shards", shards, "--config", config, "--quiet", "--tasks", "lift,stack",
+                  "--eval-episodes", "1", "--out", tmp_path / "run")
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "stage 1 closed-loop success" in result.stdout
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert len(metrics["R"]) == 2 and metrics["complete"]
+
+
+@pytest.mark.parametrize("trainable", ["adapters", "all"])
+def test_what_trains_after_the_first_stage(trainable: str, shards: Path, tmp_path: Path) -> None:
+    run = _run(shards, tmp_path / trainable, tiny_config("sce", steps=2, trainable=trainable))
+    first, second = _weights(run.root, 0), _weights(run.root, 1)
+    backbone = [k for k in first if not k.startswith(("adapters.", "skill_head."))]
+    frozen = all(torch.equal(first[k], second[k]) for k in backbone)
+    assert frozen == (trainable == "adapters")
+    assert any(not torch.equal(first[k], second[k]) for k in first if k.startswith("adapters."))

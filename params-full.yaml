@@ -1,0 +1,45 @@
+# The full profile: the whole sim/ task stream, one task per stage, every method, three seeds.
+# Run it with `cp params-full.yaml params.yaml && dvc repro` (DVC's cache keeps finished
+# stages, so it continues across sessions). Estimated on this machine (2 cores): ~35 min of
+# training and ~60 min of evaluation per run, ~1.6 h per run, 24 runs (docs/RESULTS.md).
+
+record:
+  tasks: lift,stack,pick-place-can,pick-place-milk,pick-place-bread,pick-place-cereal,nut-assembly-round,nut-assembly-square,door
+  demos_per_task: 25
+  image_size: 64
+  cameras: agentview,eye_in_hand
+  format: hdf5
+  seed: 0
+
+annotate:
+  workers: 2
+
+train:
+  threads: 2
+  data:
+    chunk: 8
+    replay_per_task: 5
+    heldout_per_task: 2
+    augment_shift: 4
+  model:
+    hidden: 128
+    layers: 4
+    heads: 4
+    vision_channels: 32
+    adapter_dim: 32
+    transition_experts: 4
+  optim:
+    steps_per_stage: 2000
+    batch_size: 64
+    lr: 0.0003
+    warmup_steps: 100
+    skill_weight: 0.1
+    trainable: adapters
+    checkpoint_every: 250
+
+evaluate:
+  episodes: 10
+  workers: 2
+
+methods: [sequential, er, task-moe, sce, sce-no-csg, sce-no-teb, sce-no-eeb, multitask]
+seeds: [0, 1, 2]
