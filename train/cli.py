@@ -56,7 +56,9 @@ def main(
         int | None, typer.Option(help="Seed of initialisation, replay choice and every batch.")
     ] = None,
     resume: Annotated[
-        bool, typer.Option(help="Continue an interrupted run in --out from its last checkpoint.")
+        bool,
+        typer.Option(help="Continue an interrupted run in --out from its last checkpoint "
+                     "(with the run's saved config.yaml; other settings are ignored)."),
     ] = False,
     continue_run: Annotated[
         Path | None,

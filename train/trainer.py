@@ -429,8 +429,10 @@ def train(request: TrainRequest) -> RunDir:
         steps = config.optim.steps_per_stage * multiplier
         _train_stage(request, context, run, state, stage.index, episodes, steps, index, label)
         if context.main:
-            save_checkpoint(run.stage_checkpoint(stage.index), _payload(state, stage.index, index))
+            # The stage checkpoint marks the stage complete, so everything else comes first: a
+            # kill before it redoes the stage's tail from last.pt and rewrites the metrics.
             _write_offline(run, plan, index, state, stage, config)
+            save_checkpoint(run.stage_checkpoint(stage.index), _payload(state, stage.index, index))
             if run.last.exists():
                 run.last.unlink()
         context.barrier()
