@@ -12,14 +12,16 @@ from train.registry import Registry
 from train.shard_reader import open_shards, read_episodes
 
 
-def _samples(shards: Path, chunk: int = 4):  # type: ignore[no-untyped-def]
+def _samples(shards: Path, chunk: int = 4, cache_mb: int = 64):  # type: ignore[no-untyped-def]
     index = open_shards(shards)
     episodes = read_episodes(index, list(index.by_task("lift")), index.cameras)
     skills, tasks = Registry(), Registry()
     skills.add([f"skill:{int(s)}" for e in episodes for s in e.skill_id])
     tasks.add(["lift"])
     norm = Normalizer.from_episodes(episodes)
-    samples = build_samples(episodes, index.cameras, chunk, norm, skills, tasks, True, None, 64)
+    samples = build_samples(
+        episodes, index.cameras, chunk, norm, skills, tasks, True, None, cache_mb
+    )
     return episodes, norm, samples
 
 
@@ -37,13 +39,7 @@ def test_chunks_are_cut_at_load_time_and_padded_with_a_mask(shards: Path) -> Non
 
 
 def test_frames_decode_lazily_when_they_do_not_fit_the_cache(shards: Path) -> None:
-    index = open_shards(shards)
-    episodes = read_episodes(index, list(index.by_task("lift")), index.cameras)
-    skills, tasks = Registry(), Registry()
-    skills.add([f"skill:{int(s)}" for e in episodes for s in e.skill_id])
-    tasks.add(["lift"])
-    norm = Normalizer.from_episodes(episodes)
-    lazy = build_samples(episodes, index.cameras, 4, norm, skills, tasks, True, None, 0)
+    _, _, lazy = _samples(shards, cache_mb=0)
     _, _, cached = _samples(shards)
     assert lazy.frames is None
     rows = np.array([0, 5, 9])
