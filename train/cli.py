@@ -7,6 +7,7 @@ ended. Under `torchrun --nproc-per-node N` the same command trains data-parallel
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -129,7 +130,8 @@ def main(
     except KeyboardInterrupt:
         typer.echo("sce-train: interrupted; rerun with --resume to continue", err=True)
         sys.exit(130)
-    typer.echo(f"run: {run.root}")
+    if os.environ.get("RANK", "0") == "0":  # under torchrun, once
+        typer.echo(f"run: {run.root}")
 
 
 if __name__ == "__main__":
