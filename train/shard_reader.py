@@ -31,6 +31,9 @@ class EpisodeRef:
     file: str
     row_start: int
     skill_ids: tuple[int, ...]
+    # The recording's file name and key: a stable order for held-out and replay choices (ids
+    # hash the file, and recorders embed machine-specific paths in it).
+    source_name: str = ""
 
 
 @dataclass(frozen=True)
@@ -100,6 +103,7 @@ def open_shards(root: Path) -> ShardIndex:
                 file=str(e["file"]),
                 row_start=int(e["rows"][0]),
                 skill_ids=tuple(int(s) for s in e.get("skills", ())),
+                source_name=_source_name(e.get("source") or {}),
             )
             for e in data["episodes"]
         )
@@ -114,6 +118,10 @@ def open_shards(root: Path) -> ShardIndex:
         )
     except (KeyError, TypeError, IndexError) as exc:
         raise TrainError(f"{path}: damaged manifest (missing {exc})") from exc
+
+
+def _source_name(source: dict[str, Any]) -> str:
+    return f"{Path(str(source.get('path', ''))).name}#{source.get('key', '')}"
 
 
 def _row_group(parquet: pq.ParquetFile, row_start: int, path: Path) -> int:

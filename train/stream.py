@@ -73,10 +73,11 @@ def split_heldout(
     index: ShardIndex, task: str, per_task: int, seed: int
 ) -> tuple[list[str], list[str]]:
     """(train ids, held-out ids) of one task; at least one demo always stays for training."""
-    ids = sorted(e.episode_id for e in index.by_task(task))
+    refs = sorted(index.by_task(task), key=lambda e: (e.source_name, e.episode_id))
+    ids = [e.episode_id for e in refs]
     keep = min(per_task, max(0, len(ids) - 1))
     order = _rng(seed, "heldout", task).permutation(len(ids))
-    heldout = sorted(ids[i] for i in order[:keep])
+    heldout = [ids[i] for i in sorted(order[:keep])]
     return [i for i in ids if i not in heldout], heldout
 
 
@@ -105,7 +106,7 @@ def plan_stages(
         for task in group:
             trained[task], heldout[task] = split_heldout(index, task, heldout_per_task, seed)
             order = _rng(seed, "replay", task).permutation(len(trained[task]))
-            replay[task] = sorted(trained[task][i] for i in order[:replay_per_task])
+            replay[task] = [trained[task][i] for i in sorted(order[:replay_per_task])]
     earlier = [t for s in stages for t in s.tasks]
     for group in groups[len(stages) :]:
         stage = Stage(
