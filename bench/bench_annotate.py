@@ -15,7 +15,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import resource
 import shutil
@@ -29,6 +28,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from results_file import merge_results  # bench/ is on sys.path
 
 from annotate.config import AnnotateConfig
 from annotate.pipeline import annotate
@@ -38,7 +38,6 @@ from annotate.readers.detect import detect, iter_inputs
 from annotate.shards import EpisodeRows, Layout, part_path, schema, state_names, write_part
 from sim.recording import RecordConfig, record_demos
 
-RESULTS = Path(__file__).with_name("results.json")
 TASKS = ("lift", "stack")
 
 
@@ -248,9 +247,7 @@ def main() -> None:
             "image_size": args.image_size,
             "demos_per_task": args.demos,
         }
-    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
-    results["annotate"] = measured
-    RESULTS.write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
+    merge_results("annotate", measured)
 
 
 if __name__ == "__main__":

@@ -14,18 +14,16 @@ Prints the ratio (target >= 0.8) and merges it into bench/results.json under "ev
 from __future__ import annotations
 
 import argparse
-import json
 import time
-from pathlib import Path
 
 import numpy as np
+from results_file import merge_results  # bench/ is on sys.path
 
 from evaluate.pool import EpisodeJob, Worker
 from evaluate.seeds import eval_seed
 from sim import make_env
 from sim.observation import Observation
 
-RESULTS = Path(__file__).with_name("results.json")
 CAMERAS = ("agentview", "eye_in_hand")
 IMAGE_SIZE = 84
 ACTION = np.array([0.1, -0.1, 0.05, 0.0, 0.0, 0.0, -1.0], dtype=np.float32)
@@ -112,9 +110,7 @@ def main() -> None:
     print(f"bare env loop  {bare:7.1f} steps/s")
     print(f"evaluate       {evaluated:7.1f} steps/s")
     print(f"ratio {ratio:.3f} (target >= 0.8)")
-    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
-    results["evaluate"] = result
-    RESULTS.write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
+    merge_results("evaluate", result)
 
 
 if __name__ == "__main__":

@@ -14,7 +14,6 @@ Memory: peak RSS of reading a folder of N demos against 10 N demos, each in a fr
 from __future__ import annotations
 
 import argparse
-import json
 import resource
 import shutil
 import subprocess
@@ -27,6 +26,7 @@ from pathlib import Path
 import h5py
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from results_file import merge_results, update_results  # bench/ is on sys.path
 from rosbags.highlevel import AnyReader
 
 from annotate.readers import ReadOptions, get_reader
@@ -35,7 +35,6 @@ from sim import make_env
 from sim.record import record_episode
 from sim.writers import WriterOptions, output_name, write_episode
 
-RESULTS = Path(__file__).with_name("results.json")
 FORMATS = ("hdf5", "mcap", "rosbag1", "rosbag2")
 
 
@@ -186,17 +185,17 @@ def main() -> None:
         measured = throughput(root, args.runs, args.formats)
         full = set(args.formats) == set(FORMATS)
         memory_mb = memory(root, args.demos) if full else None
-    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
     if full:
-        results["readers"] = {
+        merge_results("readers", {
             "throughput": measured,
             "memory": memory_mb,
             "image_size": args.image_size,
             "peak_rss_mb_this_process": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        }
+        })
     else:  # a subset updates its formats' throughput only
-        results.setdefault("readers", {}).setdefault("throughput", {}).update(measured)
-    RESULTS.write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
+        update_results(
+            lambda r: r.setdefault("readers", {}).setdefault("throughput", {}).update(measured)
+        )
 
 
 if __name__ == "__main__":

@@ -8,16 +8,13 @@ Prints each as a ratio to the state-only loop and merges the numbers into bench/
 from __future__ import annotations
 
 import argparse
-import json
 import time
-from pathlib import Path
 
 import numpy as np
+from results_file import merge_results  # bench/ is on sys.path
 
 from sim import make_env
 from sim.render import RenderMode
-
-RESULTS = Path(__file__).with_name("results.json")
 
 
 def steps_per_second(
@@ -62,9 +59,7 @@ def main() -> None:
     print(f"default render {default:7.1f} steps/s  ratio to no render {default / bare:.3f}")
     print(f"cheap render   {cheap:7.1f} steps/s  ratio to no render {cheap / bare:.3f}")
     print(f"cheap / default speedup {cheap / default:.2f}x")
-    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
-    results["sim_render"] = result
-    RESULTS.write_text(json.dumps(results, indent=1, sort_keys=True) + "\n")
+    merge_results("sim_render", result)
 
 
 if __name__ == "__main__":

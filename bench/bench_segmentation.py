@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
-import os
 import tempfile
 import time
 from collections import defaultdict
@@ -33,13 +32,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from results_file import merge_results  # bench/ is on sys.path
 
 from annotate.readers import ReadOptions, get_reader
 from annotate.segment import SegmentConfig, segment
 from sim.recording import SIDECAR_SUFFIX, RecordConfig, record_demos
 from sim.tasks import parse_task_list
 
-RESULTS = Path(__file__).with_name("results.json")
 HUMAN = Path(__file__).resolve().parents[1] / "tests" / "data" / "robosuite-human"
 
 # Phase starts that the robot state does not show, measured (docs/SEGMENTATION.md).
@@ -193,16 +192,6 @@ def _print(table: dict[str, Any], rows: dict[str, Any], tol: int) -> None:
         )
 
 
-def _merge_results(entry: dict[str, Any]) -> None:
-    """Put `entry` under "segmentation" in results.json, keeping every other key (atomic)."""
-    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
-    results["segmentation"] = entry
-    fd, tmp = tempfile.mkstemp(dir=RESULTS.parent, prefix=".results.", suffix=".tmp")
-    with os.fdopen(fd, "w") as handle:
-        handle.write(json.dumps(results, indent=1, sort_keys=True) + "\n")
-    os.replace(tmp, RESULTS)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--demos", type=Path, help="a recording to reuse (recorded if absent)")
@@ -223,7 +212,8 @@ def main() -> None:
     rows = real(config)
     _print(table, rows, args.tolerance)
     if not args.no_save:
-        _merge_results(
+        merge_results(
+            "segmentation",
             {
                 "tolerance_frames": args.tolerance,
                 "seed": args.seed,

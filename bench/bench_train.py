@@ -14,19 +14,17 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import tempfile
 import time
 from pathlib import Path
 
 import torch
+from results_file import merge_results  # bench/ is on sys.path
 
 from train.config import DataConfig, OptimConfig, TrainConfig
 from train.model import Batch, PolicySpec, SCEPolicy
 from train.trainer import TrainRequest, train
-
-RESULTS = Path(__file__).with_name("results.json")
 
 
 def make_shards(root: Path, demos: int) -> Path:
@@ -94,15 +92,6 @@ def bare_step(method: str, steps: int, batch: int, threads: int, image_size: int
     return (time.perf_counter() - start) / steps
 
 
-def merge(entry: dict[str, object]) -> None:
-    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
-    results["train"] = entry
-    fd, tmp = tempfile.mkstemp(dir=RESULTS.parent, prefix=".results.", suffix=".tmp")
-    with os.fdopen(fd, "w") as handle:
-        handle.write(json.dumps(results, indent=1, sort_keys=True) + "\n")
-    os.replace(tmp, RESULTS)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--shards", type=Path, help="shards to reuse (recorded if absent)")
@@ -128,7 +117,7 @@ def main() -> None:
           f"{bare_sce / sce:.2f}")
     print(f"DETE step time sce/er:  {overhead:.2f}x (target <= 1.3)")
     if not args.no_save:
-        merge({
+        merge_results("train", {
             "batch": args.batch,
             "threads": args.threads,
             "image_size": image_size,
