@@ -37,18 +37,23 @@ def main(
     ] = None,
     config_section: Annotated[
         str | None,
-        typer.Option(help="Read the config from this top-level key of --config (e.g. `train` "
-                     "in DVC's params.yaml)."),
+        typer.Option(
+            help="Read the config from this top-level key of --config (e.g. `train` "
+            "in DVC's params.yaml)."
+        ),
     ] = None,
     stages: Annotated[
         Path | None,
-        typer.Option(help="YAML list of stages (task ids, or lists of them); default: one task "
-                     "per stage in the manifest's task order."),
+        typer.Option(
+            help="YAML list of stages (task ids, or lists of them); default: one task "
+            "per stage in the manifest's task order."
+        ),
     ] = None,
     tasks: Annotated[
         str | None,
-        typer.Option(help="Comma-separated task ids, one stage each in this order (instead of "
-                     "--stages)."),
+        typer.Option(
+            help="Comma-separated task ids, one stage each in this order (instead of --stages)."
+        ),
     ] = None,
     steps_per_stage: Annotated[
         int | None, typer.Option(help="Optimiser updates per stage, the same for every method.")
@@ -58,18 +63,25 @@ def main(
     ] = None,
     resume: Annotated[
         bool,
-        typer.Option(help="Continue an interrupted run in --out from its last checkpoint "
-                     "(with the run's saved config.yaml; other settings are ignored)."),
+        typer.Option(
+            help="Continue an interrupted run in --out from its last checkpoint "
+            "(with the run's saved config.yaml; other settings are ignored)."
+        ),
     ] = False,
     continue_run: Annotated[
         Path | None,
-        typer.Option("--continue", help="A finished run to extend with the shards' new tasks "
-                     "(starts from its last stage, replays its earlier tasks)."),
+        typer.Option(
+            "--continue",
+            help="A finished run to extend with the shards' new tasks "
+            "(starts from its last stage, replays its earlier tasks).",
+        ),
     ] = None,
     pretrain_shards: Annotated[
         Path | None,
-        typer.Option(help="Shards of tasks disjoint from the stream to pretrain the backbone on "
-                     "first (a stand-in for a pretrained VLA)."),
+        typer.Option(
+            help="Shards of tasks disjoint from the stream to pretrain the backbone on "
+            "first (a stand-in for a pretrained VLA)."
+        ),
     ] = None,
     eval_episodes: Annotated[
         int, typer.Option(help="Closed-loop episodes per seen task after every stage (0: none).")
@@ -82,8 +94,11 @@ def main(
     ] = None,
     set_: Annotated[
         list[str] | None,
-        typer.Option("--set", help="Override one config field: section.field=value "
-                     "(e.g. optim.lr=1e-3, data.chunk=16); repeatable."),
+        typer.Option(
+            "--set",
+            help="Override one config field: section.field=value "
+            "(e.g. optim.lr=1e-3, data.chunk=16); repeatable.",
+        ),
     ] = None,
     quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
 ) -> None:

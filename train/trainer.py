@@ -26,7 +26,7 @@ from tqdm import tqdm
 
 from train.checkpoint import load_checkpoint, save_checkpoint
 from train.config import TrainConfig, dump_config, load_config
-from train.dataset import build_samples, skill_key, stage_loader, step_rng
+from train.dataset import build_samples, decode_jpeg, skill_key, stage_loader, step_rng
 from train.distributed import DistContext, init_distributed
 from train.errors import TrainError
 from train.model import PolicySpec, SCEPolicy
@@ -339,13 +339,10 @@ def _prepare_run(request: TrainRequest, context: DistContext) -> tuple[RunDir, P
     return run, plan, index
 
 
-def _image_size(
-    config: TrainConfig, index: ShardIndex, episodes: list[Episode], cameras: tuple[str, ...]
-) -> int:
+def _image_size(config: TrainConfig, episodes: list[Episode], cameras: tuple[str, ...]) -> int:
+    """The configured side, else the stored frames' own."""
     if config.data.image_size is not None:
         return config.data.image_size
-    from train.dataset import decode_jpeg
-
     return int(decode_jpeg(episodes[0].images[cameras[0]][0], None).shape[1])
 
 
@@ -397,10 +394,10 @@ def train(request: TrainRequest) -> RunDir:
             load_checkpoint(run.stage_checkpoint(last_done), context.device), context.device
         )
     multiplier = len(plan.stages[0].tasks) if config.method == "multitask" else 1
+    refs_by_id = {e.episode_id: e for e in index.episodes}
     for stage in plan.stages:
         if stage.index in completed:
             continue
-        refs_by_id = {e.episode_id: e for e in index.episodes}
         ids = stage.episodes()
         missing = [i for i in ids if i not in refs_by_id]
         if missing:
@@ -414,7 +411,7 @@ def train(request: TrainRequest) -> RunDir:
             spec = PolicySpec.for_method(
                 config,
                 cameras,
-                _image_size(config, index, episodes, cameras),
+                _image_size(config, episodes, cameras),
                 len(index.state_names),
                 index.action_dim,
             )
