@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib.util
 import itertools
+import sys
 from dataclasses import replace
 from pathlib import Path
 from types import ModuleType
@@ -28,6 +29,10 @@ RATE = 20.0  # Hz, the control rate of every demo here
 
 def _bench() -> ModuleType:
     path = ROOT / "bench" / "bench_segmentation.py"
+    # A bench script imports its neighbours (bench/results_file.py) as Python does for a script
+    # run from its own folder.
+    if str(path.parent) not in sys.path:
+        sys.path.insert(0, str(path.parent))
     spec = importlib.util.spec_from_file_location("bench_segmentation", path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
