@@ -20,7 +20,7 @@ train:
     chunk: 8
     replay_per_task: 5
     heldout_per_task: 2
-    augment_shift: 4
+    augment_shift: 0      # random shift in px; 0 measured best here (docs/TRAINING.md)
   model:
     hidden: 128
     layers: 4

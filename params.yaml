@@ -5,7 +5,7 @@
 
 record:
   tasks: lift,stack,pick-place-can   # recorded, and learned one stage per task in this order
-  demos_per_task: 8
+  demos_per_task: 10
   image_size: 64                     # 64 px trains ~2x faster than 84 px on the CPU
   cameras: agentview,eye_in_hand
   format: hdf5
@@ -22,7 +22,7 @@ train:
     chunk: 8
     replay_per_task: 5
     heldout_per_task: 1
-    augment_shift: 4
+    augment_shift: 0      # random shift in px; 0 measured best here (docs/TRAINING.md)
   model:
     hidden: 64
     layers: 2
@@ -31,7 +31,7 @@ train:
     adapter_dim: 16
     transition_experts: 4
   optim:
-    steps_per_stage: 1000
+    steps_per_stage: 1500
     batch_size: 32
     lr: 0.001
     warmup_steps: 50

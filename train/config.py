@@ -47,7 +47,8 @@ class DataConfig:
     heldout_per_task: demos per task never trained on (offline metrics, drift analysis).
     image_size: side the frames are resized to (None: as stored).
     cameras: cameras the policy sees (None: every camera of the shards).
-    augment_shift: random-shift augmentation in pixels (0: off).
+    augment_shift: random-shift augmentation in pixels (0: off, the default: measured best on
+    the simulated suite, docs/TRAINING.md).
     cache_frames_mb: decoded frames are kept in memory up to this size.
     workers: DataLoader worker processes decoding JPEGs (0: in the training process).
     """
@@ -57,7 +58,7 @@ class DataConfig:
     heldout_per_task: int = 2
     image_size: int | None = None
     cameras: tuple[str, ...] | None = None
-    augment_shift: int = 4
+    augment_shift: int = 0
     cache_frames_mb: int = 2048
     workers: int = 0
 
