@@ -1,7 +1,9 @@
 # The full profile: the whole sim/ task stream, one task per stage, every method, three seeds.
 # Run it with `cp params-full.yaml params.yaml && dvc repro` (DVC's cache keeps finished
-# stages, so it continues across sessions). Estimated on this machine (2 cores): ~35 min of
-# training and ~60 min of evaluation per run, ~1.6 h per run, 24 runs (docs/RESULTS.md).
+# stages, so it continues across sessions). Model and budget are the ones measured to learn
+# lift (85-90 %) and pick-place-can (60 %) here (docs/RESULTS.md): a 3-task run of this size
+# took 13-15 min with 10 episodes per task; estimated ~25 min of training and ~45-60 min of
+# evaluation per 9-task run, ~1.4 h per run.
 
 record:
   tasks: lift,stack,pick-place-can,pick-place-milk,pick-place-bread,pick-place-cereal,nut-assembly-round,nut-assembly-square,door
@@ -22,16 +24,16 @@ train:
     heldout_per_task: 2
     augment_shift: 0      # random shift in px; 0 measured best here (docs/TRAINING.md)
   model:
-    hidden: 128
-    layers: 4
+    hidden: 64
+    layers: 2
     heads: 4
-    vision_channels: 32
-    adapter_dim: 32
+    vision_channels: 16
+    adapter_dim: 16
     transition_experts: 4
   optim:
-    steps_per_stage: 2000
+    steps_per_stage: 3000
     batch_size: 64
-    lr: 0.0003
+    lr: 0.001
     warmup_steps: 100
     skill_weight: 0.1
     trainable: adapters
