@@ -51,6 +51,9 @@ class ShardIndex:
     def by_task(self, task: str) -> list[EpisodeRef]:
         return [e for e in self.episodes if e.task == task]
 
+    def by_id(self) -> dict[str, EpisodeRef]:
+        return {e.episode_id: e for e in self.episodes}
+
     def skill_names(self) -> dict[int, str]:
         """Skill id -> name, from the skill base copy in the shards folder."""
         path = self.root / "skillbase.json"

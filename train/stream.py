@@ -78,7 +78,8 @@ def split_heldout(
     keep = min(per_task, max(0, len(ids) - 1))
     order = _rng(seed, "heldout", task).permutation(len(ids))
     heldout = [ids[i] for i in sorted(order[:keep])]
-    return [i for i in ids if i not in heldout], heldout
+    held = set(heldout)
+    return [i for i in ids if i not in held], heldout
 
 
 def plan_stages(

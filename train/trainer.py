@@ -394,7 +394,7 @@ def train(request: TrainRequest) -> RunDir:
             load_checkpoint(run.stage_checkpoint(last_done), context.device), context.device
         )
     multiplier = len(plan.stages[0].tasks) if config.method == "multitask" else 1
-    refs_by_id = {e.episode_id: e for e in index.episodes}
+    refs_by_id = index.by_id()
     for stage in plan.stages:
         if stage.index in completed:
             continue
@@ -443,7 +443,7 @@ def _write_offline(
     run: RunDir, plan: Plan, index: ShardIndex, state: RunState, stage: Stage, config: TrainConfig
 ) -> None:
     seen = [t for s in plan.stages[: stage.index + 1] for t in s.tasks]
-    refs_by_id = {e.episode_id: e for e in index.episodes}
+    refs_by_id = index.by_id()
     refs = [refs_by_id[i] for t in seen for i in plan.heldout.get(t, []) if i in refs_by_id]
     result: dict[str, Any] = {"stage": stage.index, "tasks": {}}
     if refs and state.normalizer is not None:
