@@ -79,6 +79,9 @@ class ModelConfig:
     adapter_dim: bottleneck width of every adapter (DETE experts and Task-MoE experts alike).
     transition_experts: N, the transition expert pool of Eq. (5).
     flow_steps: Euler steps of the flow-matching sampler at inference.
+    execution_routing: how inference picks the execution expert: "hard", the argmax of p
+    (Eq. 3), or "soft", the p-weighted sum of all execution experts. Training always routes
+    by the annotated skill.
     """
 
     hidden: int = 128
@@ -90,8 +93,13 @@ class ModelConfig:
     adapter_dim: int = 32
     transition_experts: int = 4
     flow_steps: int = 10
+    execution_routing: Literal["hard", "soft"] = "hard"
 
     def __post_init__(self) -> None:
+        if self.execution_routing not in ("hard", "soft"):
+            raise TrainError(
+                f"model.execution_routing must be hard or soft, got {self.execution_routing!r}"
+            )
         if self.hidden % self.heads:
             raise TrainError(f"model.hidden ({self.hidden}) must divide by heads ({self.heads})")
         if self.language == "frozen" and self.language_path is None:

@@ -62,23 +62,32 @@ class DETE(nn.Module):
         return self.execution.grow(count) + self.w_p.grow(count)
 
     def forward(
-        self, y: torch.Tensor, c: torch.Tensor, p: torch.Tensor, route: torch.Tensor
+        self, y: torch.Tensor, c: torch.Tensor, p: torch.Tensor, route: torch.Tensor | None
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """y (B, T, d) block input; c (B, cond); p (B, K); route (B,) the execution expert.
+        """y (B, T, d) block input; c (B, cond); p (B, K); route (B,) the execution expert,
+        or None for the p-weighted mixture of all of them (soft routing).
 
         Returns Delta y (B, T, d) and alpha (B,).
         """
         h = self.router(c) + self.w_p(p)  # Eq. (4)
         alpha = torch.sigmoid(self.w_alpha(h)).squeeze(-1)  # Eq. (6)
         if not self.use_transition:
-            return self.execution.routed(y, route), torch.ones_like(alpha)  # Eq. (3)
+            return self._execution(y, p, route), torch.ones_like(alpha)
         u = torch.softmax(self.w_u(h), dim=-1)  # Eq. (5)
         delta_tr = self.transition.mixture(y, u)
         if not self.use_execution:
             return delta_tr, torch.zeros_like(alpha)
-        delta_exe = self.execution.routed(y, route)  # Eq. (3)
+        delta_exe = self._execution(y, p, route)
         a = alpha[:, None, None]
         return a * delta_exe + (1 - a) * delta_tr, alpha  # Eq. (6)
+
+
+    def _execution(
+        self, y: torch.Tensor, p: torch.Tensor, route: torch.Tensor | None
+    ) -> torch.Tensor:
+        if route is None:
+            return self.execution.mixture(y, p)
+        return self.execution.routed(y, route)  # Eq. (3)
 
 
 class TaskExperts(nn.Module):

@@ -144,7 +144,7 @@ class SCEPolicy(nn.Module):
         x_t: torch.Tensor,
         t: torch.Tensor,
         probs: torch.Tensor | None,
-        route: torch.Tensor,
+        route: torch.Tensor | None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
         """Velocity (B, H, A), last hidden state at the action positions, alphas (B, L)."""
         c = torch.cat([z, e], dim=-1)
@@ -158,6 +158,7 @@ class SCEPolicy(nn.Module):
                 alphas.append(alpha)
                 out = out + delta
             elif self.spec.adapter == "task-moe":
+                assert route is not None
                 out = out + self.adapters[index](y, route)
             y = out
         hidden = self.decoder.norm(y[:, 2:])
@@ -211,12 +212,15 @@ class SCEPolicy(nn.Module):
         z, e = self.condition(images, state, instructions)
         logits = self.skill_logits(z, e)
         probs = torch.softmax(logits, dim=-1) if logits is not None else None
+        route: torch.Tensor | None
         if self.spec.adapter == "task-moe":
             route = task
-        elif probs is not None:
-            route = probs.argmax(-1)  # Eq. (3): hard routing by the predicted skill
-        else:
+        elif probs is None:
             route = torch.zeros_like(task)
+        elif self.spec.model.execution_routing == "soft":
+            route = None  # the p-weighted mixture of the execution experts
+        else:
+            route = probs.argmax(-1)  # Eq. (3): hard routing by the predicted skill
         x = noise
         hidden = torch.empty(0)
         alphas = None

@@ -170,3 +170,41 @@ def test_plain_methods_have_no_adapters(method: str) -> None:
     policy = _policy(method)
     assert len(policy.adapters) == 0 and policy.skill_head is None
     assert dataclasses.asdict(policy.spec)["adapter"] == "none"
+
+
+def test_soft_execution_routing_is_the_probability_weighted_sum_of_experts() -> None:
+    torch.manual_seed(0)
+    layer = DETE(DIM, COND, RANK, transition_experts=2, skills=3)
+    for param in layer.parameters():
+        torch.nn.init.normal_(param, std=0.3)
+    y, c = torch.randn(4, 5, DIM), torch.randn(4, COND)
+    one_hot = F.one_hot(torch.tensor([0, 2, 1, 2]), 3).float()
+    hard, _ = layer(y, c, one_hot, torch.tensor([0, 2, 1, 2]))
+    soft, _ = layer(y, c, one_hot, None)
+    torch.testing.assert_close(soft, hard)  # a certain skill head routes as hard routing does
+    p = torch.softmax(torch.randn(4, 3), -1)
+    mixed, alpha = layer(y, c, p, None)
+    h = layer.router(c) + layer.w_p(p)
+    u = torch.softmax(layer.w_u(h), -1)
+    a = alpha[:, None, None]
+    expected = a * layer.execution.mixture(y, p) + (1 - a) * layer.transition.mixture(y, u)
+    torch.testing.assert_close(mixed, expected)
+
+
+def test_soft_routing_policy_samples_differ_from_hard_only_through_the_routing() -> None:
+    hard = _policy("sce").eval()
+    soft = _policy("sce").eval()
+    soft.spec = dataclasses.replace(
+        soft.spec, model=dataclasses.replace(soft.spec.model, execution_routing="soft")
+    )
+    images, state = torch.rand(4, 1, 3, 16, 16), torch.randn(4, 15)
+    task, noise = torch.zeros(4, dtype=torch.long), torch.randn(4, 4, 7)
+    a, features = hard.sample(images, state, ["lift"] * 4, task, noise)
+    b, _ = soft.sample(images, state, ["lift"] * 4, task, noise)
+    assert not torch.allclose(a, b)
+    assert features.skill_probs is not None and features.skill_probs.shape == (4, 3)
+
+
+def test_execution_routing_is_validated() -> None:
+    with pytest.raises(Exception, match="execution_routing"):
+        ModelConfig(execution_routing="argmax")  # type: ignore[arg-type]
