@@ -1,4 +1,4 @@
-# record -> annotate -> train (methods x seeds) -> evaluate -> report; every parameter is in
+# record -> annotate -> train (one per run: method, seed) -> evaluate -> report; every parameter is in
 # params.yaml. Outputs live under data/ (git-ignored, DVC-cached; no remote is needed).
 stages:
   record:
@@ -15,43 +15,43 @@ stages:
     params: [annotate]
     outs: [data/shards]
 
+  # One train and one evaluate stage per entry of `runs` (params.yaml): train@<name>,
+  # evaluate@<name>, the run folder data/runs/<name>.
   train:
-    matrix:
-      method: ${methods}
-      seed: ${seeds}
-    cmd: >-
-      sce-train --shards data/shards --tasks ${record.tasks} --method ${item.method}
-      --seed ${item.seed} --config params.yaml --config-section train
-      --out data/runs/${item.method}-s${item.seed} --quiet
-    deps: [data/shards]
-    params: [train, record.tasks]
-    outs:
-      - data/runs/${item.method}-s${item.seed}/checkpoints
-      - data/runs/${item.method}-s${item.seed}/offline
-      - data/runs/${item.method}-s${item.seed}/tb
-      - data/runs/${item.method}-s${item.seed}/config.yaml
-      - data/runs/${item.method}-s${item.seed}/stages.json
-      - data/runs/${item.method}-s${item.seed}/skillbase.json
+    foreach: ${runs}
+    do:
+      cmd: >-
+        sce-train --shards data/shards --tasks ${record.tasks} --method ${item.method}
+        --seed ${item.seed} --config params.yaml --config-section train
+        --out data/runs/${key} --quiet
+      deps: [data/shards]
+      params: [train, record.tasks]
+      outs:
+        - data/runs/${key}/checkpoints
+        - data/runs/${key}/offline
+        - data/runs/${key}/tb
+        - data/runs/${key}/config.yaml
+        - data/runs/${key}/stages.json
+        - data/runs/${key}/skillbase.json
 
   evaluate:
-    matrix:
-      method: ${methods}
-      seed: ${seeds}
-    cmd: >-
-      sce-eval data/runs/${item.method}-s${item.seed} --episodes ${evaluate.episodes}
-      --workers ${evaluate.workers}
-    deps:
-      - data/runs/${item.method}-s${item.seed}/checkpoints
-      - data/runs/${item.method}-s${item.seed}/stages.json
-    params: [evaluate]
-    outs:
-      - data/runs/${item.method}-s${item.seed}/eval
-    plots:
-      - data/runs/${item.method}-s${item.seed}/plots
-    metrics:
-      - data/runs/${item.method}-s${item.seed}/metrics.json
+    foreach: ${runs}
+    do:
+      cmd: >-
+        sce-eval data/runs/${key} --episodes ${evaluate.episodes}
+        --workers ${evaluate.workers}
+      deps:
+        - data/runs/${key}/checkpoints
+        - data/runs/${key}/stages.json
+      params: [evaluate]
+      outs:
+        - data/runs/${key}/eval
+      plots:
+        - data/runs/${key}/plots
+      metrics:
+        - data/runs/${key}/metrics.json
 
   report:
-    cmd: sce-report data/runs/*-s* --out data/report/results.md
+    cmd: sce-report data/runs/* --out data/report/results.md
     deps: [data/runs]
     outs: [data/report]

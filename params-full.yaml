@@ -1,4 +1,5 @@
-# The full profile: the whole sim/ task stream, one task per stage, every method, three seeds.
+# The full profile: the whole sim/ task stream, one task per stage, every method (three seeds
+# for the main table's, one for the ablations and multitask).
 # Run it with `cp params-full.yaml params.yaml && dvc repro` (DVC's cache keeps finished
 # stages, so it continues across sessions). Model and budget are the ones measured to learn
 # lift (85-90 %) and pick-place-can (60 %) here (docs/RESULTS.md): a 3-task run of this size
@@ -43,5 +44,22 @@ evaluate:
   episodes: 10
   workers: 2
 
-methods: [sequential, er, task-moe, sce, sce-no-csg, sce-no-teb, sce-no-eeb, multitask]
-seeds: [0, 1, 2]
+# Three seeds for the methods of the paper's main table, one for the ablations and the
+# multitask upper bound: 16 runs.
+runs:
+  sequential-s0: {method: sequential, seed: 0}
+  sequential-s1: {method: sequential, seed: 1}
+  sequential-s2: {method: sequential, seed: 2}
+  er-s0: {method: er, seed: 0}
+  er-s1: {method: er, seed: 1}
+  er-s2: {method: er, seed: 2}
+  task-moe-s0: {method: task-moe, seed: 0}
+  task-moe-s1: {method: task-moe, seed: 1}
+  task-moe-s2: {method: task-moe, seed: 2}
+  sce-s0: {method: sce, seed: 0}
+  sce-s1: {method: sce, seed: 1}
+  sce-s2: {method: sce, seed: 2}
+  sce-no-csg-s0: {method: sce-no-csg, seed: 0}
+  sce-no-teb-s0: {method: sce-no-teb, seed: 0}
+  sce-no-eeb-s0: {method: sce-no-eeb, seed: 0}
+  multitask-s0: {method: multitask, seed: 0}

@@ -43,5 +43,10 @@ evaluate:
   episodes: 5        # per task and stage; the paper uses 50 (20 gives about +-20 % CI)
   workers: 2
 
-methods: [sequential, er, sce]
-seeds: [0]
+# One training run per entry, named <method>-s<seed> by convention: the stages train@<name>
+# and evaluate@<name>, the folder data/runs/<name>. `sce-report` averages runs of a method
+# over their seeds.
+runs:
+  sequential-s0: {method: sequential, seed: 0}
+  er-s0: {method: er, seed: 0}
+  sce-s0: {method: sce, seed: 0}

@@ -37,7 +37,7 @@ def project(tmp_path_factory: pytest.TempPathFactory) -> Path:
     params["train"]["optim"].update(steps_per_stage=3, batch_size=8, warmup_steps=1)
     params["train"]["threads"] = 1
     params["evaluate"].update(episodes=1, workers=1)
-    params["methods"] = ["er", "sce"]
+    params["runs"] = {"er-s0": {"method": "er", "seed": 0}, "sce-s0": {"method": "sce", "seed": 0}}
     (root / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     subprocess.run(["git", "init", "-q"], cwd=root, check=True)
     _dvc(root, "init", "-q")
@@ -70,4 +70,4 @@ def test_second_repro_does_nothing_and_a_parameter_reruns_only_its_stages(projec
     (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     changed = _dvc(project, "repro").stdout
     ran = {line.split("'")[1] for line in changed.splitlines() if line.startswith("Running stage")}
-    assert ran == {"evaluate@er-0", "evaluate@sce-0", "report"}
+    assert ran == {"evaluate@er-s0", "evaluate@sce-s0", "report"}
