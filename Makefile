@@ -1,8 +1,12 @@
 # Entry points. `make demo` and `make test` are the README's two commands.
-.PHONY: setup demo test test-slow bench lint
+.PHONY: setup setup-libero demo test test-slow bench lint
 
 setup:
 	@scripts/setup.sh
+
+# setup plus the optional LIBERO-Goal / LIBERO-Long suites (libero 0.1.1 and its assets).
+setup-libero:
+	@SCE_EXTRAS=libero scripts/setup.sh
 
 # The main job on the embedded default (params.yaml): the DVC pipeline record -> annotate ->
 # train (sequential, er, sce) -> evaluate -> report, then the comparison table.

@@ -31,6 +31,35 @@ def tasks_command() -> None:
         typer.echo(f"{spec.id:22s} {spec.env_name:18s} {spec.horizon:4d}  {spec.instruction}")
 
 
+@app.command("libero-tasks")
+def libero_tasks_command(
+    suite: Annotated[str, typer.Option(help="libero-goal, libero-long, or 'all'.")] = "all",
+) -> None:
+    """List the LIBERO tasks (benchmark order): id, horizon (steps at 20 Hz), instruction."""
+    from sim.libero.suites import SUITES, suite_tasks
+
+    try:
+        specs = [s for name in SUITES for s in SUITES[name]] if suite == "all" else None
+        specs = specs or list(suite_tasks(suite))
+    except SimError as error:
+        _fail(error)
+    for spec in specs:
+        typer.echo(f"{spec.id:50s} {spec.horizon:4d}  {spec.instruction}")
+
+
+@app.command("libero-setup")
+def libero_setup_command() -> None:
+    """Link the LIBERO asset packages into libero and write its config (no prompt, no download)."""
+    from sim.libero import setup_libero
+
+    try:
+        assets, config = setup_libero()
+    except SimError as error:
+        _fail(error)
+    typer.echo(f"libero assets: {assets}")
+    typer.echo(f"libero config: {config}")
+
+
 @app.command("record")
 def record_command(
     tasks: Annotated[

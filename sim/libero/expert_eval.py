@@ -1,0 +1,62 @@
+"""Measure a LIBERO expert over the task's fixed initial states (LIBERO's protocol)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.libero.env import LiberoEnv, make_libero_env
+from sim.libero.experts import make_libero_expert
+from sim.libero.suites import LiberoTaskSpec
+
+
+@dataclass(frozen=True)
+class LiberoExpertResult:
+    """Successes over the initial states tried; lengths in control steps (20 Hz)."""
+
+    task: str
+    episodes: int
+    successes: int
+    mean_length: float  # control steps of the successful episodes
+    seconds: float  # wall time of all episodes (state only, no cameras)
+    failed_states: tuple[int, ...]
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / self.episodes
+
+
+def run_libero_expert_episode(env: LiberoEnv, init_index: int) -> tuple[bool, int]:
+    """One expert episode from fixed initial state `init_index`; returns (success, steps)."""
+    expert = make_libero_expert(env.task.id)
+    obs = env.reset(init_index)
+    expert.reset(env, obs, np.random.default_rng(init_index))
+    for _ in range(env.task.horizon):
+        action, _ = expert.act(env, obs)
+        obs, _, done, info = env.step(action)
+        if done:
+            return bool(info["success"]), env.steps
+    return False, env.steps
+
+
+def evaluate_libero_expert(
+    task: LiberoTaskSpec, init_states: range | None = None
+) -> LiberoExpertResult:
+    """Success over `init_states` (default: all 50), reusing one state-only environment."""
+    env = make_libero_env(task, cameras=())
+    indices = init_states if init_states is not None else range(len(env.init_states))
+    lengths: list[int] = []
+    failed: list[int] = []
+    start = time.perf_counter()
+    try:
+        for index in indices:
+            ok, steps = run_libero_expert_episode(env, index)
+            (lengths if ok else failed).append(steps if ok else index)
+    finally:
+        env.close()
+    mean = float(np.mean(lengths)) if lengths else float("nan")
+    return LiberoExpertResult(
+        task.id, len(indices), len(lengths), mean, time.perf_counter() - start, tuple(failed)
+    )

@@ -1,0 +1,59 @@
+"""Scripted LIBERO-Goal experts: short checks here, success over all 50 fixed states in slow.
+
+Skipped without the LIBERO extra.
+"""
+
+import numpy as np
+import pytest
+
+pytest.importorskip(
+    "libero", reason="the LIBERO extra is not installed (SCE_EXTRAS=libero scripts/setup.sh)"
+)
+
+from sim import SimError
+from sim.experts import PHASES
+from sim.libero import get_libero_task, make_libero_env
+from sim.libero.expert_eval import evaluate_libero_expert, run_libero_expert_episode
+from sim.libero.experts import EXPERT_TASKS, make_libero_expert
+
+
+@pytest.mark.parametrize("task_id", EXPERT_TASKS)
+def test_expert_solves_two_fixed_states_with_known_phases(task_id: str) -> None:
+    env = make_libero_env(task_id, cameras=())
+    try:
+        successes = 0
+        for index in (0, 25):
+            ok, steps = run_libero_expert_episode(env, index)
+            successes += ok
+            assert steps <= env.task.horizon
+        # >= 90 % over all 50 states is the slow test; two must not both fail.
+        assert successes >= 1
+
+        expert = make_libero_expert(task_id)
+        obs = env.reset(7)
+        expert.reset(env, obs, np.random.default_rng(7))
+        phases = set()
+        for _ in range(30):
+            action, phase = expert.act(env, obs)
+            assert action.shape == (7,) and np.all(np.abs(action) <= 1.0)
+            phases.add(phase)
+            obs, *_ = env.step(action)
+        assert phases <= set(PHASES)
+    finally:
+        env.close()
+
+
+def test_unknown_task_has_no_expert() -> None:
+    with pytest.raises(SimError, match="no scripted expert"):
+        make_libero_expert("libero-goal.nope")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task_id", EXPERT_TASKS)
+def test_expert_success_over_the_50_fixed_initial_states(task_id: str) -> None:
+    result = evaluate_libero_expert(get_libero_task(task_id))
+    print(
+        f"{task_id}: {result.successes}/{result.episodes}, mean length "
+        f"{result.mean_length:.0f} steps, {result.seconds:.0f} s"
+    )
+    assert result.success_rate >= 0.9, result
