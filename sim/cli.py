@@ -133,6 +133,66 @@ def record_command(
     typer.echo(f"recorded {len(index['demos'])} demos into {out}")
 
 
+@app.command("libero-record")
+def libero_record_command(
+    tasks: Annotated[
+        str,
+        typer.Option(
+            help="Comma-separated LIBERO task ids or <suite>:<index> (`sce-sim libero-tasks`), "
+            "or a suite name (libero-goal) for all its tasks that have a scripted expert."
+        ),
+    ] = "libero-goal",
+    demos_per_task: Annotated[
+        int,
+        typer.Option(
+            help="Demos per task (1-50), one per fixed initial state; states where the expert "
+            "fails are skipped and listed in recording.json."
+        ),
+    ] = 50,
+    first_state: Annotated[
+        int, typer.Option(help="First fixed initial state (0-49) to try; later ones follow.")
+    ] = 0,
+    out: Annotated[
+        Path,
+        typer.Option(
+            help="Output folder: <out>/<libero suite>/<task>_demo.hdf5 as in LIBERO's datasets; "
+            "a rerun keeps the files recorded with the same settings."
+        ),
+    ] = Path("data/libero"),
+    cameras: Annotated[
+        str,
+        typer.Option(help="Comma-separated cameras: agentview, eye_in_hand; '' for none."),
+    ] = "agentview,eye_in_hand",
+    image_size: Annotated[
+        int, typer.Option(help="Square image side in pixels (LIBERO's datasets: 128).")
+    ] = 128,
+    render: Annotated[
+        str,
+        typer.Option(help="Render settings: cheap (no shadows/reflections/AA) or default."),
+    ] = "cheap",
+) -> None:
+    """Record scripted-expert LIBERO demos in LIBERO's HDF5 layout, one file per task."""
+    from sim.libero.recording import LiberoRecordConfig, parse_libero_tasks, record_libero
+
+    try:
+        if render not in ("cheap", "default"):
+            raise SimError(f"--render must be cheap or default, got {render!r}")
+        config = LiberoRecordConfig(
+            tasks=parse_libero_tasks(tasks),
+            out=out,
+            demos_per_task=demos_per_task,
+            first_state=first_state,
+            cameras=tuple(c.strip() for c in cameras.split(",") if c.strip()),
+            image_size=image_size,
+            render=render,  # type: ignore[arg-type]
+        )
+        index = record_libero(config, progress=typer.echo)
+    except SimError as error:
+        _fail(error)
+    demos = sum(entry["demos"] for entry in index["tasks"].values())
+    typer.echo(f"{demos} demos of {len(index['tasks'])} tasks in {out}")
+
+
 def _markdown(results: list[ExpertResult], episodes: int, seed: int) -> str:
     lines = [
         f"Scripted-expert success over {episodes} seeded episodes per task (base seed {seed}), "

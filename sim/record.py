@@ -6,18 +6,21 @@ import numpy as np
 
 from sim.env import CONTROL_FREQ, SimEnv
 from sim.episode import RecordedEpisode
-from sim.experts import make_expert
+from sim.experts import Expert, make_expert
 from sim.observation import CAMERAS
 
 
-def record_episode(env: SimEnv, seed: int) -> RecordedEpisode | None:
+def record_episode(
+    env: SimEnv, seed: int, expert: Expert | None = None
+) -> RecordedEpisode | None:
     """One expert episode from the initial state of `seed`; None when the expert fails.
 
     The episode ends on the task's success check (or its horizon); row t of the result pairs
     the observation before action t with that action, as LIBERO and robomimic store demos.
+    expert: a fresh expert for the task (default: the robosuite suite's, `make_expert`).
     """
     task = env.task
-    expert = make_expert(task.id)
+    expert = expert or make_expert(task.id)
     obs = env.reset(seed)
     expert.reset(env, obs, np.random.default_rng(seed))
     frames: list = []

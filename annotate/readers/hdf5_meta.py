@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 import re
 from dataclasses import dataclass
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 import h5py
@@ -115,6 +115,21 @@ def _instruction(*sources: dict[str, Any]) -> str:
     return ""
 
 
+def libero_language(bddl_file: str) -> str:
+    """LIBERO's benchmark instruction for a task, from its bddl file name.
+
+    LIBERO's benchmark takes a task's language from the file name (`grab_language_from_filename`):
+    `open_the_middle_drawer_of_the_cabinet.bddl` -> "open the middle drawer of the cabinet";
+    LIBERO-100 names drop their `<SCENE>_SCENE<n>_` prefix. The `(:language ...)` inside half
+    the LIBERO-Goal bddl files, which `problem_info` copies, is an older wording ("open the
+    middle layer of the drawer"), so the file name is what policies are evaluated with.
+    """
+    name = PurePosixPath(bddl_file.replace("\\", "/")).stem
+    if name[:1].isupper() and "SCENE" in name:
+        name = name[name.find("SCENE") + (8 if "SCENE10" in name else 7) :]
+    return " ".join(name.split("_"))
+
+
 def _control_freq(env_kwargs: dict[str, Any], path: Path) -> float:
     value = env_kwargs.get("control_freq", DEFAULT_CONTROL_FREQ)
     if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
@@ -146,7 +161,9 @@ def file_info(data: h5py.Group, layout: Layout, path: Path) -> FileInfo:
     task: str | None = None
     if layout.name == "libero":
         problem = _json_attr(attrs, "problem_info", path)
-        instruction = _instruction(problem)
+        bddl = attr_text(attrs, "bddl_file_name") or str(env_args.get("bddl_file") or "")
+        named = libero_language(bddl) if bddl.endswith(".bddl") else ""
+        instruction = named or _instruction(problem)
         # LIBERO's problem_name is a scene class shared by many tasks, so the instruction names
         # a task better; our recorder writes its own task id as `sce_task`.
         names = (attr_text(attrs, "sce_task"), instruction, str(problem.get("problem_name") or ""))

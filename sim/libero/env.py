@@ -123,6 +123,10 @@ class LiberoEnv(SimEnv):
         """Privileged world position (m) of a MuJoCo body (fixtures have no observation keys)."""
         return np.asarray(self.raw.sim.data.get_body_xpos(name), dtype=np.float64).copy()
 
+    def geom_pos(self, name: str) -> np.ndarray:
+        """Privileged world position (m) of a MuJoCo geom (drawer handles have no site)."""
+        return np.asarray(self.raw.sim.data.get_geom_xpos(name), dtype=np.float64).copy()
+
     def joint_qpos(self, name: str) -> float:
         """Position of a one-degree-of-freedom joint (drawer slide m, knob rad)."""
         return float(self.raw.sim.data.get_joint_qpos(name))

@@ -47,8 +47,6 @@ def write_hdf5(episode: RecordedEpisode, path: str | Path, options: WriterOption
     """
     del options
     check_episode(episode)
-    length = episode.length
-    axis_angle = quat_to_axis_angle(episode.eef_quat)
     with (
         atomic_output(Path(path), library_errors=_LIBRARY_ERRORS) as tmp,
         h5py.File(tmp, "w") as file,
@@ -69,37 +67,50 @@ def write_hdf5(episode: RecordedEpisode, path: str | Path, options: WriterOption
             }
         )
         data.attrs["num_demos"] = 1
-        data.attrs["total"] = length
+        data.attrs["total"] = episode.length
         data.attrs["macros_image_convention"] = IMAGE_CONVENTION
         data.attrs["sce_task"] = episode.task
         data.attrs["sce_seed"] = episode.seed
 
-        demo = data.create_group("demo_0")
-        demo.attrs["num_samples"] = length
-        demo.attrs["model_file"] = episode.model_xml
-        demo.attrs["init_state"] = np.asarray(episode.states[0], dtype=np.float64)
-        demo.create_dataset("actions", data=np.asarray(episode.actions, dtype=np.float64))
-        demo.create_dataset("states", data=np.asarray(episode.states, dtype=np.float64))
-        demo.create_dataset("rewards", data=np.asarray(episode.rewards))
-        demo.create_dataset("dones", data=np.asarray(episode.dones, dtype=np.uint8))
+        write_demo_group(data, "demo_0", episode)
 
-        obs = demo.create_group("obs")
-        for camera, frames in episode.images.items():
-            images = obs.create_dataset(
-                f"{camera}_rgb",
-                data=_opengl(frames),
-                # One chunk per frame keeps random frame access cheap; gzip (not lzf) so that
-                # non-h5py HDF5 tools can read the file too.
-                chunks=(1, *frames.shape[1:]),
-                compression="gzip",
-                compression_opts=4,
-            )
-            images.attrs["image_convention"] = IMAGE_CONVENTION
-            images.attrs["row_order"] = "bottom_first"
-        obs.create_dataset("ee_pos", data=np.asarray(episode.eef_pos, dtype=np.float64))
-        obs.create_dataset("ee_ori", data=axis_angle)
-        obs.create_dataset("ee_states", data=np.concatenate([episode.eef_pos, axis_angle], axis=1))
-        obs.create_dataset(
-            "gripper_states", data=np.asarray(episode.gripper_qpos, dtype=np.float64)
+
+def write_demo_group(data: h5py.Group, key: str, episode: RecordedEpisode) -> h5py.Group:
+    """Write `episode` as the LIBERO demo group `data/<key>` and return the group.
+
+    Datasets: actions, states, rewards, dones; obs/{<camera>_rgb (bottom row first, as LIBERO
+    stores them), ee_pos, ee_ori (axis-angle), ee_states, gripper_states, joint_states}. Attrs:
+    num_samples, model_file, init_state. `rewards` and `dones` keep the episode's dtypes.
+    """
+    length = episode.length
+    axis_angle = quat_to_axis_angle(episode.eef_quat)
+    demo = data.create_group(key)
+    demo.attrs["num_samples"] = length
+    demo.attrs["model_file"] = episode.model_xml
+    demo.attrs["init_state"] = np.asarray(episode.states[0], dtype=np.float64)
+    demo.create_dataset("actions", data=np.asarray(episode.actions, dtype=np.float64))
+    demo.create_dataset("states", data=np.asarray(episode.states, dtype=np.float64))
+    demo.create_dataset("rewards", data=np.asarray(episode.rewards))
+    demo.create_dataset("dones", data=np.asarray(episode.dones, dtype=np.uint8))
+
+    obs = demo.create_group("obs")
+    for camera, frames in episode.images.items():
+        images = obs.create_dataset(
+            f"{camera}_rgb",
+            data=_opengl(frames),
+            # One chunk per frame keeps random frame access cheap; gzip (not lzf) so that
+            # non-h5py HDF5 tools can read the file too.
+            chunks=(1, *frames.shape[1:]),
+            compression="gzip",
+            compression_opts=4,
         )
-        obs.create_dataset("joint_states", data=np.asarray(episode.joints, dtype=np.float64))
+        images.attrs["image_convention"] = IMAGE_CONVENTION
+        images.attrs["row_order"] = "bottom_first"
+    obs.create_dataset("ee_pos", data=np.asarray(episode.eef_pos, dtype=np.float64))
+    obs.create_dataset("ee_ori", data=axis_angle)
+    obs.create_dataset("ee_states", data=np.concatenate([episode.eef_pos, axis_angle], axis=1))
+    obs.create_dataset(
+        "gripper_states", data=np.asarray(episode.gripper_qpos, dtype=np.float64)
+    )
+    obs.create_dataset("joint_states", data=np.asarray(episode.joints, dtype=np.float64))
+    return demo

@@ -57,3 +57,43 @@ def test_expert_success_over_the_50_fixed_initial_states(task_id: str) -> None:
         f"{result.mean_length:.0f} steps, {result.seconds:.0f} s"
     )
     assert result.success_rate >= 0.9, result
+
+
+def test_drawer_grip_points_the_hand_into_the_drawer_front() -> None:
+    from sim.libero.experts.drawer import OUT, level_grasp_rotation
+
+    for roll in (0.0, np.deg2rad(-45.0)):
+        rot = level_grasp_rotation(roll)
+        np.testing.assert_allclose(rot.T @ rot, np.eye(3), atol=1e-12)
+        assert np.linalg.det(rot) == pytest.approx(1.0)
+        np.testing.assert_allclose(rot[:, 2], -OUT)  # pointing into the front (-y)
+        assert rot[2, 1] == pytest.approx(np.cos(roll))  # fingers off vertical by the roll
+
+
+def test_chain_hands_over_when_a_stage_is_finished() -> None:
+    from sim.libero.experts.chain import ExpertChain
+
+    class Stage:
+        def __init__(self, name: str, steps: int) -> None:
+            self.name, self.steps = name, steps
+
+        def reset(self, env, obs, rng) -> None:
+            self.done, self.planned = 0, 0
+
+        def plan(self, env, obs) -> None:
+            self.planned += 1
+
+        @property
+        def finished(self) -> bool:
+            return self.done >= self.steps
+
+        def act(self, env, obs):
+            self.done += 1
+            return np.zeros(7), self.name
+
+    first, second = Stage("approach", 2), Stage("pull", 1)
+    chain = ExpertChain(first, second)  # type: ignore[arg-type]
+    chain.reset(None, None, np.random.default_rng(0))  # type: ignore[arg-type]
+    phases = [chain.act(None, None)[1] for _ in range(5)]  # type: ignore[arg-type]
+    assert phases == ["approach", "approach", "pull", "pull", "pull"]
+    assert second.planned == 1 and chain.stage == 1

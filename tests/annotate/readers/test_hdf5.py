@@ -19,6 +19,7 @@ from annotate.demo import Demo, file_sha256
 from annotate.errors import BadInputError
 from annotate.readers.base import Inspection, ReadOptions
 from annotate.readers.hdf5 import Hdf5Reader
+from annotate.readers.hdf5_meta import libero_language
 from annotate.rotation import axis_angle_to_quat, quat_to_axis_angle
 from sim import make_env
 from sim.episode import RecordedEpisode
@@ -159,6 +160,27 @@ def test_libero_fallbacks_and_conventions(
 
     [demo] = read_all(edited(recorded, tmp_path / "unlabelled.hdf5", unlabelled))
     np.testing.assert_array_equal(demo.images["agentview"], episode.images["agentview"])
+
+
+def test_libero_instruction_from_the_bddl_file_name(recorded: Path, tmp_path: Path) -> None:
+    """LIBERO's benchmark language is the bddl file name's; problem_info may hold an older one."""
+
+    def official(file: h5py.File) -> None:
+        attrs = file["data"].attrs
+        del attrs["sce_task"]
+        attrs["problem_info"] = json.dumps(
+            {"language_instruction": "open the middle layer of the drawer"}
+        )
+        attrs["bddl_file_name"] = (
+            "libero/bddl_files/libero_goal/open_the_middle_drawer_of_the_cabinet.bddl"
+        )
+
+    [demo] = read_all(edited(recorded, tmp_path / "official.hdf5", official))
+    assert demo.instruction == "open the middle drawer of the cabinet"
+    assert demo.task == "open-the-middle-drawer-of-the-cabinet"
+    assert libero_language(
+        "KITCHEN_SCENE10_put_the_butter_at_the_back_in_the_top_drawer_of_the_cabinet.bddl"
+    ) == "put the butter at the back in the top drawer of the cabinet"
 
 
 def test_axis_angle_round_trip() -> None:
