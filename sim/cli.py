@@ -24,6 +24,16 @@ def _fail(error: Exception) -> None:
     raise typer.Exit(1)
 
 
+RenderOption = Annotated[
+    str, typer.Option(help="Render settings: cheap (no shadows/reflections/AA) or default.")
+]
+
+
+def _check_render(render: str) -> None:
+    if render not in ("cheap", "default"):
+        raise SimError(f"--render must be cheap or default, got {render!r}")
+
+
 @app.command("tasks")
 def tasks_command() -> None:
     """List the tasks: id, robosuite environment, horizon (steps at 20 Hz), instruction."""
@@ -100,18 +110,14 @@ def record_command(
     rosbag2_storage: Annotated[
         str, typer.Option(help="Storage plugin for rosbag2: sqlite3 or mcap.")
     ] = "sqlite3",
-    render: Annotated[
-        str,
-        typer.Option(help="Render settings: cheap (no shadows/reflections/AA) or default."),
-    ] = "cheap",
+    render: RenderOption = "cheap",
 ) -> None:
     """Record successful scripted-expert demos, one file (or bag folder) per demo."""
     from sim.recording import RecordConfig, record_demos
     from sim.writers import WriterOptions
 
     try:
-        if render not in ("cheap", "default"):
-            raise SimError(f"--render must be cheap or default, got {render!r}")
+        _check_render(render)
         config = RecordConfig(
             tasks=tuple(spec.id for spec in parse_task_list(tasks)),
             demos_per_task=demos_per_task,
@@ -166,17 +172,13 @@ def libero_record_command(
     image_size: Annotated[
         int, typer.Option(help="Square image side in pixels (LIBERO's datasets: 128).")
     ] = 128,
-    render: Annotated[
-        str,
-        typer.Option(help="Render settings: cheap (no shadows/reflections/AA) or default."),
-    ] = "cheap",
+    render: RenderOption = "cheap",
 ) -> None:
     """Record scripted-expert LIBERO demos in LIBERO's HDF5 layout, one file per task."""
     from sim.libero.recording import LiberoRecordConfig, parse_libero_tasks, record_libero
 
     try:
-        if render not in ("cheap", "default"):
-            raise SimError(f"--render must be cheap or default, got {render!r}")
+        _check_render(render)
         config = LiberoRecordConfig(
             tasks=parse_libero_tasks(tasks),
             out=out,

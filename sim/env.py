@@ -167,10 +167,17 @@ def make_env(
     render: "cheap" (no shadows, reflections or anti-aliasing; the default) or "default".
     """
     spec = get_task(task) if isinstance(task, str) else task
+    settings = checked_settings(cameras, image_size, render)
+    return SimEnv(spec, tuple(cameras), image_size, seed, settings)
+
+
+def checked_settings(
+    cameras: Sequence[str], image_size: int, render: RenderMode | RenderSettings
+) -> RenderSettings:
+    """The render settings of an environment, after a one-line error for bad camera or size."""
     unknown = [c for c in cameras if c not in CAMERAS]
     if unknown:
         raise SimError(f"unknown camera(s) {unknown}; known: {', '.join(CAMERAS)}")
     if not 16 <= image_size <= 512:
         raise SimError(f"image_size must be within 16..512 px, got {image_size}")
-    settings = render if isinstance(render, RenderSettings) else RenderSettings.named(render)
-    return SimEnv(spec, tuple(cameras), image_size, seed, settings)
+    return render if isinstance(render, RenderSettings) else RenderSettings.named(render)

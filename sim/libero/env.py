@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from sim.env import CONTROL_FREQ, SimEnv
+from sim.env import CONTROL_FREQ, SimEnv, checked_settings
 from sim.errors import SimError
 from sim.libero.config import import_libero
 from sim.libero.suites import LiberoTaskSpec, get_libero_task
@@ -149,10 +149,5 @@ def make_libero_env(
     render: "cheap" (no shadows, reflections or anti-aliasing; the default) or "default".
     """
     spec = get_libero_task(task) if isinstance(task, str) else task
-    unknown = [c for c in cameras if c not in CAMERAS]
-    if unknown:
-        raise SimError(f"unknown camera(s) {unknown}; known: {', '.join(CAMERAS)}")
-    if not 16 <= image_size <= 512:
-        raise SimError(f"image_size must be within 16..512 px, got {image_size}")
-    settings = render if isinstance(render, RenderSettings) else RenderSettings.named(render)
+    settings = checked_settings(cameras, image_size, render)
     return LiberoEnv(spec, tuple(cameras), image_size, seed, settings)
