@@ -1,5 +1,6 @@
-# record -> annotate -> train (one per run: method, seed) -> evaluate -> report; every parameter is in
-# params.yaml. Outputs live under data/ (git-ignored, DVC-cached; no remote is needed).
+# record -> annotate -> train (one per entry of `runs`: method, seed) -> evaluate -> report;
+# every parameter is in params.yaml. Outputs live under data/ (git-ignored, DVC-cached; no
+# remote is needed).
 stages:
   record:
     cmd: >-

@@ -81,7 +81,6 @@ class DETE(nn.Module):
         a = alpha[:, None, None]
         return a * delta_exe + (1 - a) * delta_tr, alpha  # Eq. (6)
 
-
     def _execution(
         self, y: torch.Tensor, p: torch.Tensor, route: torch.Tensor | None
     ) -> torch.Tensor:
