@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.env import SimEnv, make_env
-from sim.experts import make_expert
+from sim.experts import Expert, make_expert
 from sim.tasks import TaskSpec
 
 
@@ -35,18 +35,25 @@ def run_expert_episode(
     own = env is None
     env = env or make_env(task, cameras=(), seed=env_seed)
     try:
-        expert = make_expert(task.id)
-        obs = env.reset(env_seed)
-        expert.reset(env, obs, np.random.default_rng(env_seed))
-        for _ in range(task.horizon):
-            action, _ = expert.act(env, obs)
-            obs, _, done, info = env.step(action)
-            if done:
-                return bool(info["success"]), env.steps
-        return False, env.steps
+        return expert_rollout(env, make_expert(task.id), env_seed)
     finally:
         if own:
             env.close()
+
+
+def expert_rollout(env: SimEnv, expert: Expert, seed: int) -> tuple[bool, int]:
+    """`expert` from `env.reset(seed)` until success or the task's horizon: (success, steps).
+
+    The expert's noise generator is seeded with `seed` too, so an episode is reproducible.
+    """
+    obs = env.reset(seed)
+    expert.reset(env, obs, np.random.default_rng(seed))
+    for _ in range(env.task.horizon):
+        action, _ = expert.act(env, obs)
+        obs, _, done, info = env.step(action)
+        if done:
+            return bool(info["success"]), env.steps
+    return False, env.steps
 
 
 def evaluate_expert(

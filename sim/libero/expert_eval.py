@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim.expert_eval import expert_rollout
 from sim.libero.env import LiberoEnv, make_libero_env
 from sim.libero.experts import make_libero_expert
 from sim.libero.suites import LiberoTaskSpec
@@ -30,15 +31,7 @@ class LiberoExpertResult:
 
 def run_libero_expert_episode(env: LiberoEnv, init_index: int) -> tuple[bool, int]:
     """One expert episode from fixed initial state `init_index`; returns (success, steps)."""
-    expert = make_libero_expert(env.task.id)
-    obs = env.reset(init_index)
-    expert.reset(env, obs, np.random.default_rng(init_index))
-    for _ in range(env.task.horizon):
-        action, _ = expert.act(env, obs)
-        obs, _, done, info = env.step(action)
-        if done:
-            return bool(info["success"]), env.steps
-    return False, env.steps
+    return expert_rollout(env, make_libero_expert(env.task.id), init_index)
 
 
 def evaluate_libero_expert(
