@@ -4,7 +4,7 @@
 stages:
   record:
     cmd: >-
-      sce-sim record --tasks ${record.tasks} --demos-per-task ${record.demos_per_task}
+      sce-sim record --tasks "${record.tasks}" --demos-per-task ${record.demos_per_task}
       --image-size ${record.image_size} --cameras ${record.cameras} --format ${record.format}
       --seed ${record.seed} --out data/demos
     params: [record]
@@ -22,7 +22,7 @@ stages:
     foreach: ${runs}
     do:
       cmd: >-
-        sce-train --shards data/shards --tasks ${record.tasks} --method ${item.method}
+        sce-train --shards data/shards --tasks "${record.tasks}" --method ${item.method}
         --seed ${item.seed} --config params.yaml --config-section train
         --out data/runs/${key} --quiet
       deps: [data/shards]

@@ -24,7 +24,7 @@ from evaluate.samples import DemoEpisode, task_episodes
 from evaluate.seeds import eval_seed
 from evaluate.store import write_json_atomic
 from evaluate.threads import torch_threads
-from sim.env import make_env
+from sim.task_env import make_task_env
 
 Progress = Callable[[str], None]
 
@@ -126,7 +126,7 @@ def anchor_analysis(
         states_dir = run.eval_dir(stage) / "states" / task
         anchors = load_anchors(states_dir, seeds, settings.anchor_fractions, settings.anchors)
         source = "saved"
-        env = make_env(task, cameras=tuple(final.cameras), image_size=final.image_size)
+        env = make_task_env(task, cameras=tuple(final.cameras), image_size=final.image_size)
         try:
             if len(anchors) < settings.anchors:
                 source = "rolled out"

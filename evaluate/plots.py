@@ -19,6 +19,13 @@ from evaluate.run_dir import METRICS
 from evaluate.store import read_json
 
 DPI = 120
+LABEL_WIDTH = 24  # characters of a task name on an axis; LIBERO's run to 60
+
+
+def task_label(task: str, width: int = LABEL_WIDTH) -> str:
+    """A task id short enough for an axis: without its suite prefix, cut to `width`."""
+    name = task.rpartition(".")[2]
+    return name if len(name) <= width else name[: width - 1] + "…"
 
 
 def _save(figure: Figure, path: Path) -> Path:
@@ -37,14 +44,17 @@ def plot_success_matrix(
 ) -> Path:
     """Heatmap of R[t, k] in percent; cells before a task's introduction stay blank."""
     values = _matrix(matrix) * 100
-    figure = Figure(figsize=(1.2 + 0.9 * len(tasks), 1.0 + 0.6 * len(values)))
+    longest = max((len(task_label(t)) for t in tasks), default=0)
+    # Rotated labels reach left and down by about their length.
+    extra = 0.06 * longest
+    figure = Figure(figsize=(1.2 + 0.9 * len(tasks) + extra, 1.0 + 0.6 * len(values) + extra))
     axes = figure.add_subplot()
     image = axes.imshow(np.ma.masked_invalid(values), vmin=0, vmax=100, cmap="viridis")
     for (row, column), value in np.ndenumerate(values):
         if not np.isnan(value):
             colour = "white" if value < 60 else "black"
             axes.text(column, row, f"{value:.0f}", ha="center", va="center", color=colour)
-    axes.set_xticks(range(len(tasks)), list(tasks), rotation=30, ha="right")
+    axes.set_xticks(range(len(tasks)), [task_label(t) for t in tasks], rotation=30, ha="right")
     axes.set_yticks(range(len(values)), [f"stage {t}" for t in range(len(values))])
     axes.set_xlabel("evaluated task")
     axes.set_title("success rate R[t, k] (%)")
@@ -64,7 +74,7 @@ def plot_task_success(
     axes = figure.add_subplot()
     for column, task in enumerate(tasks):
         stages = np.arange(introduced[column], len(values))
-        axes.plot(stages, values[stages, column], marker="o", label=task)
+        axes.plot(stages, values[stages, column], marker="o", label=task_label(task))
     axes.set_xticks(range(len(values)))
     axes.set_xlabel("after training stage")
     axes.set_ylabel("success rate (%)")
@@ -85,7 +95,9 @@ def plot_drift(drift: dict[str, Any], path: Path) -> Path:
         stds = [drift["tasks"][t]["std"][level] for t in tasks]
         axes.bar(np.arange(len(tasks)) + i * width, means, width, yerr=stds,
                  label=LEVEL_NAMES[level], capsize=2)
-    axes.set_xticks(np.arange(len(tasks)) + width * (len(LEVELS) - 1) / 2, tasks)
+    axes.set_xticks(
+        np.arange(len(tasks)) + width * (len(LEVELS) - 1) / 2, [task_label(t) for t in tasks]
+    )
     axes.set_ylabel("cosine distance")
     axes.set_title("old-task feature drift (reference vs final checkpoint)")
     axes.legend(fontsize="small")
@@ -102,7 +114,7 @@ def plot_state_gaps(anchors: dict[str, Any], path: Path) -> Path:
             continue
         std = np.asarray(result["std"], dtype=float)
         steps = np.arange(1, mean.size + 1)
-        axes.plot(steps, mean, label=f"{task} ({result['anchors']} anchors)")
+        axes.plot(steps, mean, label=f"{task_label(task)} ({result['anchors']} anchors)")
         axes.fill_between(steps, mean - std, mean + std, alpha=0.2)
     axes.set_xlabel("closed-loop step from the anchor")
     axes.set_ylabel("state gap (m)")
@@ -121,7 +133,7 @@ def plot_alpha(alpha: dict[str, Any], path: Path) -> Path:
     tasks = list(alpha["tasks"])
     for task in tasks:
         profile = [np.nan if v is None else v for v in alpha["tasks"][task]["profile"]]
-        left.plot(offsets, profile, marker=".", label=task)
+        left.plot(offsets, profile, marker=".", label=task_label(task))
     left.axvline(0, color="grey", linewidth=0.8)
     left.set_xlabel("frames from a skill transition")
     left.set_ylabel("alpha (mean over layers)")
@@ -129,7 +141,7 @@ def plot_alpha(alpha: dict[str, Any], path: Path) -> Path:
     left.legend(fontsize="small")
     decreases = [100 * alpha["tasks"][t]["relative_decrease"] for t in tasks]
     right.bar(range(len(tasks)), decreases)
-    right.set_xticks(range(len(tasks)), tasks, rotation=30, ha="right")
+    right.set_xticks(range(len(tasks)), [task_label(t) for t in tasks], rotation=30, ha="right")
     right.set_ylabel("relative decrease near transitions (%)")
     right.set_title(f"within ±{window} frames vs inside segments")
     return _save(figure, path)

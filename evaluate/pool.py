@@ -22,9 +22,9 @@ from evaluate.errors import EvaluateError
 from evaluate.policy import ChunkPolicy
 from evaluate.rollout import run_episode
 from evaluate.threads import set_torch_threads, torch_threads
-from sim.env import SimEnv, make_env
+from sim.env import SimEnv
 from sim.errors import SimError
-from sim.tasks import get_task
+from sim.task_env import make_task_env, resolve_task
 
 PolicyBuilder = Callable[[], ChunkPolicy]
 
@@ -90,13 +90,15 @@ class Worker:
         key = f"{task_id}|video" if video and not self.policy.cameras else task_id
         if key not in self._envs:
             try:
-                task = get_task(task_id)
+                task = resolve_task(task_id)
             except SimError as error:
                 raise EvaluateError(str(error)) from error
             cameras = tuple(self.policy.cameras)
             if video and not cameras:  # a state-only policy still gets a camera to film
                 cameras = (self.video_camera,)
-            self._envs[key] = make_env(task, cameras=cameras, image_size=self.policy.image_size)
+            self._envs[key] = make_task_env(
+                task, cameras=cameras, image_size=self.policy.image_size
+            )
         return self._envs[key]
 
     def run(self, job: EpisodeJob) -> EpisodeResult:

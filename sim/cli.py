@@ -10,6 +10,7 @@ import typer
 
 from sim.errors import SimError
 from sim.expert_eval import ExpertResult, evaluate_expert
+from sim.libero.suites import INIT_STATES_PER_TASK
 from sim.tasks import TASKS, parse_task_list
 
 app = typer.Typer(
@@ -73,7 +74,11 @@ def libero_setup_command() -> None:
 @app.command("record")
 def record_command(
     tasks: Annotated[
-        str, typer.Option(help="Comma-separated task ids (see `sce-sim tasks`), or 'all'.")
+        str,
+        typer.Option(
+            help="Comma-separated task ids (see `sce-sim tasks`), or 'all'; or LIBERO ids / a "
+            "LIBERO suite (`sce-sim libero-tasks`), recorded as `sce-sim libero-record` does."
+        ),
     ] = "lift,stack",
     demos_per_task: Annotated[
         int, typer.Option(help="Successful demos to keep per task; failed attempts are skipped.")
@@ -88,7 +93,13 @@ def record_command(
     out: Annotated[Path, typer.Option(help="Output folder; a rerun into it resumes.")] = Path(
         "data/demos"
     ),
-    seed: Annotated[int, typer.Option(help="Base seed: the same seed gives the same demos.")] = 0,
+    seed: Annotated[
+        int,
+        typer.Option(
+            help="Base seed: the same seed gives the same demos (LIBERO: the fixed initial "
+            "states decide them, the seed is not used)."
+        ),
+    ] = 0,
     cameras: Annotated[
         str,
         typer.Option(help="Comma-separated cameras: agentview, eye_in_hand; '' for none."),
@@ -111,12 +122,45 @@ def record_command(
         str, typer.Option(help="Storage plugin for rosbag2: sqlite3 or mcap.")
     ] = "sqlite3",
     render: RenderOption = "cheap",
+    first_state: Annotated[
+        int | None,
+        typer.Option(
+            help="LIBERO tasks only: first fixed initial state (0-49) to record from. Default: "
+            "50 - demos per task, the last states, so that evaluation episodes (state 0 up) "
+            "never start where a demo did."
+        ),
+    ] = None,
 ) -> None:
-    """Record successful scripted-expert demos, one file (or bag folder) per demo."""
+    """Record successful scripted-expert demos, one file (or bag folder) per demo.
+
+    LIBERO tasks are recorded in LIBERO's own layout, one HDF5 file per task (`libero-record`).
+    """
     from sim.recording import RecordConfig, record_demos
+    from sim.task_env import is_libero_task
     from sim.writers import WriterOptions
 
+    parts = [part.strip() for part in tasks.split(",") if part.strip()]
+    libero = [is_libero_task(part) for part in parts]
+    if parts and all(libero):
+        if fmt != "hdf5":
+            _fail(SimError(f"LIBERO tasks record as LIBERO's HDF5 layout only, not --format {fmt}"))
+        if first_state is None:
+            first_state = max(INIT_STATES_PER_TASK - demos_per_task, 0)
+        libero_record_command(
+            tasks=tasks,
+            demos_per_task=demos_per_task,
+            first_state=first_state,
+            out=out,
+            cameras=cameras,
+            image_size=image_size,
+            render=render,
+        )
+        return
     try:
+        if any(libero):
+            raise SimError(f"--tasks mixes LIBERO and robosuite tasks ({tasks}); record them apart")
+        if first_state is not None:
+            raise SimError("--first-state applies to LIBERO tasks only")
         _check_render(render)
         config = RecordConfig(
             tasks=tuple(spec.id for spec in parse_task_list(tasks)),

@@ -131,7 +131,7 @@ def main(
                 out=target,
                 config=resolved,
                 stages_file=stages,
-                stage_tasks=[t for t in tasks.split(",") if t] if tasks else None,
+                stage_tasks=[t.strip() for t in tasks.split(",") if t.strip()] if tasks else None,
                 resume=resume,
                 continue_run=continue_run is not None,
                 pretrain_shards=pretrain_shards,

@@ -27,6 +27,8 @@ IMAGE_CONVENTIONS = ("opengl", "opencv")
 NO_INSTRUCTION = "no language instruction"
 
 _CAMEL_BOUNDARY = re.compile(r"(?<=[a-z0-9])(?=[A-Z])")
+# A task id as `sim` writes them: lowercase words joined by '-', a suite prefix before a '.'.
+_TASK_ID = re.compile(r"[a-z0-9]+(-[a-z0-9]+)*(\.[a-z0-9]+(-[a-z0-9]+)*)?")
 
 
 @dataclass(frozen=True)
@@ -165,9 +167,14 @@ def file_info(data: h5py.Group, layout: Layout, path: Path) -> FileInfo:
         named = libero_language(bddl) if bddl.endswith(".bddl") else ""
         instruction = named or _instruction(problem)
         # LIBERO's problem_name is a scene class shared by many tasks, so the instruction names
-        # a task better; our recorder writes its own task id as `sce_task`.
-        names = (attr_text(attrs, "sce_task"), instruction, str(problem.get("problem_name") or ""))
-        task = next((slugify(name) for name in names if name), None)
+        # a task better; our recorder writes its own task id as `sce_task`, kept verbatim so
+        # that the evaluator finds the environment (`libero-goal.turn-on-the-stove`).
+        own = attr_text(attrs, "sce_task")
+        names = (instruction, str(problem.get("problem_name") or ""))
+        if own and _TASK_ID.fullmatch(own):
+            task = own
+        else:
+            task = next((slugify(name) for name in (own, *names) if name), None)
     else:
         instruction = _instruction(env_args, env_kwargs)
     if task is None:
