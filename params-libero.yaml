@@ -46,10 +46,10 @@ train:
     adapter_dim: 16
     transition_experts: 4
   optim:
-    steps_per_stage: 1500
-    batch_size: 32
+    steps_per_stage: 3000  # ~1.8 min per stage here; evaluation is the cost (see above)
+    batch_size: 64
     lr: 0.001
-    warmup_steps: 50
+    warmup_steps: 100
     skill_weight: 0.1
     trainable: adapters
     checkpoint_every: 250

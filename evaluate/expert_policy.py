@@ -13,12 +13,14 @@ import numpy as np
 
 from evaluate.errors import EvaluateError
 from sim.env import SimEnv
-from sim.experts import Expert, make_expert
+from sim.experts import Expert
 from sim.observation import Observation
+from sim.task_env import make_task_expert
 
 
 class ExpertPolicy:
-    """`sim.experts` behind the chunk-policy protocol (one action per chunk)."""
+    """The scripted experts (robosuite and LIBERO) behind the chunk-policy protocol (one
+    action per chunk)."""
 
     chunk = 1
 
@@ -36,7 +38,7 @@ class ExpertPolicy:
 
     def attach(self, env: SimEnv, observation: Observation, seed: int) -> None:
         self._env = env
-        self._expert = make_expert(env.task.id)
+        self._expert = make_task_expert(env.task.id)
         # The same noise stream the recorder gives a demo of this seed.
         self._expert.reset(env, observation, np.random.default_rng(seed))
 

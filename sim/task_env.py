@@ -1,4 +1,4 @@
-"""Any task id to its spec and environment: the robosuite suite (`sim.tasks`) or LIBERO.
+"""Any task id to its spec, environment and expert: the robosuite suite (`sim.tasks`) or LIBERO.
 
 Consumers that only hold a task id (the evaluator, the analyses) build environments through
 here, so a run trained on LIBERO shards is evaluated in LIBERO's own environments. Nothing here
@@ -11,6 +11,7 @@ from collections.abc import Sequence
 
 from sim.env import SimEnv, make_env
 from sim.errors import SimError
+from sim.experts import Expert, make_expert
 from sim.libero.suites import LIBERO_TASKS, SUITES, get_libero_task
 from sim.render import RenderMode, RenderSettings
 from sim.tasks import TASKS, TaskSpec
@@ -47,3 +48,13 @@ def make_task_env(
 
         return make_libero_env(spec.id, cameras, image_size, seed, render)
     return make_env(spec, cameras, image_size, seed, render)
+
+
+def make_task_expert(task: str) -> Expert:
+    """A fresh scripted expert for a robosuite or LIBERO task id."""
+    spec = resolve_task(task)
+    if spec.id in LIBERO_TASKS:
+        from sim.libero.experts import make_libero_expert
+
+        return make_libero_expert(spec.id)
+    return make_expert(spec.id)

@@ -30,3 +30,13 @@ def test_seeds_are_disjoint_from_the_recorder_and_fit_numpy() -> None:
 def test_episode_index_is_bounded() -> None:
     with pytest.raises(EvaluateError):
         eval_seed("lift", 10_000)
+
+
+def test_libero_episode_i_starts_from_fixed_initial_state_i() -> None:
+    """A LIBERO environment starts from state `seed % 50`: episode i is state i, for any task,
+    so a method, stage or run is always evaluated on the same states, none of them repeated."""
+    from sim.libero.suites import INIT_STATES_PER_TASK, SUITES
+
+    for spec in SUITES["libero-goal"]:
+        states = [eval_seed(spec.id, i) % INIT_STATES_PER_TASK for i in range(60)]
+        assert states == [i % INIT_STATES_PER_TASK for i in range(60)]

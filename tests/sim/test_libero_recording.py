@@ -155,6 +155,24 @@ def test_bad_settings_are_refused_before_any_work(tmp_path: Path) -> None:
     assert parse_libero_tasks("libero-goal:0,libero-goal:0") == (TASK.id,)
 
 
+def test_sce_sim_record_takes_libero_tasks_from_the_last_states(tmp_path: Path) -> None:
+    """`sce-sim record` (the DVC record stage) records LIBERO ids as `libero-record` does,
+    from the last fixed states, so evaluation episodes (state 0 up) never start at a demo's."""
+    out = tmp_path / "demos"
+    result = CliRunner().invoke(
+        app,
+        ["record", "--tasks", f" {TASK.id}", "--demos-per-task", "1", "--cameras", "",
+         "--out", str(out)],
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    index = json.loads((out / "recording.json").read_text())
+    assert index["settings"]["first_state"] == 49
+    with h5py.File(out / "libero_goal" / f"{TASK.name}_demo.hdf5", "r") as file:
+        assert file["data"].attrs["sce_task"] == TASK.id
+        assert list(file["data"]) == ["demo_0"]
+        assert file["data/demo_0"].attrs["sce_init_index"] == 49
+
+
 BOWL_TASKS = ("libero-goal:8", "libero-goal:1", "libero-goal:4")  # plate, stove, cabinet top
 
 

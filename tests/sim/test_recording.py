@@ -161,7 +161,15 @@ def test_rerun_with_other_settings_is_refused_in_one_line(tmp_path: Path) -> Non
 
 @pytest.mark.parametrize(
     "args",
-    [["--tasks", "nope"], ["--format", "avi"], ["--demos-per-task", "0"], ["--render", "x"]],
+    [
+        ["--tasks", "nope"],
+        ["--format", "avi"],
+        ["--demos-per-task", "0"],
+        ["--render", "x"],
+        ["--tasks", "lift,libero-goal:0"],  # one suite per recording
+        ["--tasks", "libero-goal:0", "--format", "mcap"],  # LIBERO's layout is HDF5
+        ["--first-state", "3"],  # LIBERO only
+    ],
 )
 def test_bad_arguments_fail_with_one_line(tmp_path: Path, args: list[str]) -> None:
     result = runner.invoke(app, ["record", "--out", str(tmp_path), *args])
@@ -184,5 +192,6 @@ def test_help_explains_every_flag() -> None:
         "--camera-stride",
         "--rosbag2-storage",
         "--render",
+        "--first-state",
     ):
         assert flag in result.output

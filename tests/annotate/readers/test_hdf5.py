@@ -183,6 +183,22 @@ def test_libero_instruction_from_the_bddl_file_name(recorded: Path, tmp_path: Pa
     ) == "put the butter at the back in the top drawer of the cabinet"
 
 
+def test_our_task_id_is_kept_verbatim(recorded: Path, tmp_path: Path) -> None:
+    """The recorder's `sce_task` names the environment the evaluator builds, dots included;
+    anything else in that attribute is slugified like an instruction."""
+
+    def libero_id(file: h5py.File) -> None:
+        file["data"].attrs["sce_task"] = "libero-goal.turn-on-the-stove"
+
+    def free_text(file: h5py.File) -> None:
+        file["data"].attrs["sce_task"] = "Turn On the Stove"
+
+    [demo] = read_all(edited(recorded, tmp_path / "id.hdf5", libero_id))
+    assert demo.task == "libero-goal.turn-on-the-stove"
+    [demo] = read_all(edited(recorded, tmp_path / "text.hdf5", free_text))
+    assert demo.task == "turn-on-the-stove"
+
+
 def test_axis_angle_round_trip() -> None:
     """LIBERO's ee_ori (robosuite's quat2axisangle, angle in [0, 2π]) converts back with sign."""
     rng = np.random.default_rng(0)
