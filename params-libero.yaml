@@ -58,6 +58,8 @@ evaluate:
   episodes: 2              # initial states 0 and 1 of each task; the paper uses 50
   workers: 2
 
+# One seed each: a run takes ~30 min here (docs/RESULTS.md).
 runs:
+  sequential-s0: {method: sequential, seed: 0}
   er-s0: {method: er, seed: 0}
   sce-s0: {method: sce, seed: 0}
