@@ -23,9 +23,13 @@ LABEL_WIDTH = 24  # characters of a task name on an axis; LIBERO's run to 60
 
 
 def task_label(task: str, width: int = LABEL_WIDTH) -> str:
-    """A task id short enough for an axis: without its suite prefix, cut to `width`."""
+    """A task id short enough for an axis: without its suite prefix, and over `width` its
+    start and end around an ellipsis (LIBERO's names share long beginnings)."""
     name = task.rpartition(".")[2]
-    return name if len(name) <= width else name[: width - 1] + "…"
+    if len(name) <= width:
+        return name
+    head = (width - 1) // 2
+    return name[:head] + "…" + name[len(name) - (width - 1 - head) :]
 
 
 def _save(figure: Figure, path: Path) -> Path:

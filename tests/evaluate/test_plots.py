@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from evaluate.plots import plot_alpha, plot_drift, plot_run, plot_state_gaps
+from evaluate.plots import plot_alpha, plot_drift, plot_run, plot_state_gaps, task_label
 
 PNG = b"\x89PNG\r\n\x1a\n"
 METRICS = {
@@ -37,3 +37,13 @@ def test_analysis_plots(tmp_path: Path) -> None:
                  plot_state_gaps(anchors, tmp_path / "g.png"),
                  plot_alpha(alpha, tmp_path / "a.png")):
         assert path.read_bytes()[:8] == PNG
+
+
+def test_task_labels_are_short_and_keep_libero_names_apart() -> None:
+    assert task_label("lift") == "lift"
+    labels = [
+        task_label("libero-goal.put-the-wine-bottle-on-top-of-the-cabinet"),
+        task_label("libero-goal.put-the-wine-bottle-on-the-rack"),
+    ]
+    assert labels == ["put-the-win…-the-cabinet", "put-the-win…-on-the-rack"]
+    assert all(len(label) <= 24 for label in labels)
