@@ -3,7 +3,8 @@
 The policy predicts H actions; the first k are executed, then it replans from the new
 observation (k = H by default: executing whole chunks measured best here, frequent replanning
 stalls above the object). The episode ends on the task's own success check or at its step
-horizon.
+horizon. The cameras are drawn only for the observations the policy replans from (and for
+every step when a video is written): rendering is most of an episode's cost on the CPU.
 """
 
 from __future__ import annotations
@@ -100,13 +101,16 @@ def run_episode(
             while not done and steps < limit:
                 chunk = np.asarray(policy.act(obs, task.id, task.instruction), dtype=np.float32)
                 replans += 1
-                for action in _check_chunk(chunk, k)[:k]:
+                actions = _check_chunk(chunk, k)[:k]
+                for index, action in enumerate(actions):
                     if record:
                         states.append(env.sim_state())
                         positions.append(tracked_positions(env, obs))
                     if writer is not None:
                         writer.write(tile(obs.images, env.cameras))
-                    obs, _, done, _ = env.step(action)
+                    # The policy sees only the observation it replans from; a video needs all.
+                    draw = writer is not None or index == len(actions) - 1
+                    obs, _, done, _ = env.step(action, render=draw)
                     steps += 1
                     if done or steps >= limit:
                         done = True

@@ -80,6 +80,7 @@ class SimEnv:
             )
         if cameras:
             apply_render_settings(self.raw, render, image_size)
+        self._gate_cameras()
         self.steps = 0
         self._last_raw: dict[str, np.ndarray] = {}
 
@@ -90,22 +91,50 @@ class SimEnv:
         # depend on how the previous one ended; clear it to make a seed fully reproducible.
         for robot in self.raw.robots:
             robot.gripper.current_action = np.zeros(robot.gripper.dof)
+        self._cameras_drawn = True
         with _seeded_global_numpy(seed):
             raw = self.raw.reset()
         self.steps = 0
         return self._observe(raw)
 
-    def step(self, action: np.ndarray) -> tuple[Observation, float, bool, dict[str, Any]]:
-        """Apply one action; `done` is True at the task horizon or on success."""
+    def step(
+        self, action: np.ndarray, render: bool = True
+    ) -> tuple[Observation, float, bool, dict[str, Any]]:
+        """Apply one action; `done` is True at the task horizon or on success.
+
+        render=False skips drawing the cameras for this step: the observation then has no
+        images (`images == {}`), everything else is the same. A step drawn after skipped ones
+        gives the very images it would have given had every step been drawn.
+        """
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (7,) or not np.all(np.isfinite(action)):
             raise SimError(f"action must be 7 finite numbers, got shape {action.shape}")
+        self._cameras_drawn = render
         raw, reward, _, info = self.raw.step(np.clip(action, -1.0, 1.0))
         self.steps += 1
         success = self.success()
         info = {**info, "success": success}
         done = success or self.steps >= self.task.horizon
         return self._observe(raw), float(reward), done, info
+
+    def _gate_cameras(self) -> None:
+        # Rendering is most of a step's cost on the CPU, and a chunk policy looks at one
+        # observation in H. Each camera observable keeps its sampling clock (robosuite samples
+        # a camera at a fixed substep of every step); only the drawing is skipped while
+        # `_cameras_drawn` is False, so a drawn step gives the image drawing every step gives.
+        from robosuite.utils.observables import sensor
+
+        self._cameras_drawn = True
+        for camera in self.cameras:
+            name = f"{CAMERAS[camera]}_image"
+            draw = self.raw._observables[name]._sensor
+            blank = np.zeros((self.image_size, self.image_size, 3), np.uint8)
+
+            @sensor(modality=draw.__modality__)
+            def gated(obs_cache: dict[str, Any], draw: Any = draw, blank: np.ndarray = blank):
+                return draw(obs_cache) if self._cameras_drawn else blank
+
+            self.raw.modify_observable(name, "sensor", gated)
 
     def success(self) -> bool:
         """The task's own success check."""
@@ -131,6 +160,7 @@ class SimEnv:
 
     def set_sim_state(self, state: np.ndarray) -> Observation:
         """Restore a state from `sim_state()` and return the observation there."""
+        self._cameras_drawn = True
         self.raw.sim.set_state_from_flattened(np.asarray(state, dtype=np.float64))
         self.raw.sim.forward()
         return self._observe(self.raw._get_observations(force_update=True))
@@ -144,7 +174,8 @@ class SimEnv:
 
     def _observe(self, raw: dict[str, np.ndarray]) -> Observation:
         self._last_raw = raw
-        return from_robosuite(raw, self.cameras, time=self.steps / CONTROL_FREQ)
+        drawn = self.cameras if self._cameras_drawn else ()
+        return from_robosuite(raw, drawn, time=self.steps / CONTROL_FREQ)
 
     def __enter__(self) -> SimEnv:
         return self

@@ -82,6 +82,7 @@ class LiberoEnv(SimEnv):
         self.raw = self.wrapper.env
         if cameras:
             apply_render_settings(self.raw, render, image_size)
+        self._gate_cameras()
         self.init_states = load_init_states(task)
         self.init_index = 0
         self.steps = 0
@@ -98,6 +99,7 @@ class LiberoEnv(SimEnv):
         self.init_index = index
         for robot in self.raw.robots:
             robot.gripper.current_action = np.zeros(robot.gripper.dof)
+        self._cameras_drawn = True
         self.wrapper.seed(index)
         self.wrapper.reset()
         raw = self.wrapper.set_init_state(self.init_states[index])
@@ -112,6 +114,7 @@ class LiberoEnv(SimEnv):
 
     def set_sim_state(self, state: np.ndarray) -> Observation:
         """Restore a flattened MuJoCo state and return the observation there."""
+        self._cameras_drawn = True
         raw = self.wrapper.regenerate_obs_from_state(np.asarray(state, dtype=np.float64))
         return self._observe(raw)
 

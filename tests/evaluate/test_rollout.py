@@ -43,7 +43,8 @@ class LoggingExpert(ExpertPolicy):
 
 class ReplayPolicy:
     """Replays a fixed action sequence as H-step chunks indexed by the observation's time:
-    any off-by-one in the receding horizon would shift the actions and change the episode."""
+    any off-by-one in the receding horizon would shift the actions and change the episode.
+    Keeps the images it was shown."""
 
     cameras = CAMERAS
     image_size = IMAGE_SIZE
@@ -52,12 +53,15 @@ class ReplayPolicy:
         self.actions = actions
         self.chunk = chunk
         self.calls = 0
+        self.seen: list[dict[str, np.ndarray]] = []
 
     def reset(self) -> None:
         self.calls = 0
+        self.seen = []
 
     def act(self, observation: Observation, task: str, instruction: str) -> np.ndarray:
         self.calls += 1
+        self.seen.append(observation.images)
         start = round(observation.time * CONTROL_FREQ)
         chunk = np.zeros((self.chunk, 7), np.float32)
         part = self.actions[start : start + self.chunk]
@@ -124,6 +128,25 @@ def test_max_steps_and_video(env: SimEnv, tmp_path: Path) -> None:
     assert len(frames) == 13  # the first observation and one after every step
     assert frames[0].shape == (IMAGE_SIZE, IMAGE_SIZE * len(CAMERAS), 3)
     assert not list(video.parent.glob(".*"))  # no temporary file left
+
+
+def test_the_policy_sees_the_same_images_whether_or_not_every_step_is_drawn(
+    tmp_path: Path,
+) -> None:
+    # A video draws every step; otherwise only the observations the policy replans from are.
+    # Its own environment: closing another environment of the process (as the pool tests do)
+    # changes what a live one renders (robosuite/EGL), which would hide what this compares.
+    actions = np.random.default_rng(1).uniform(-1, 1, size=(40, 7)).astype(np.float32)
+    with make_env("lift", cameras=CAMERAS, image_size=IMAGE_SIZE) as env:
+        drawn_every_step = ReplayPolicy(actions, 8)
+        run_episode(env, drawn_every_step, 3, max_steps=40, video=tmp_path / "every.mp4")
+        drawn_to_replan = ReplayPolicy(actions, 8)
+        rollout = run_episode(env, drawn_to_replan, 3, max_steps=40)
+    assert rollout.replans == len(drawn_to_replan.seen) == len(drawn_every_step.seen) == 5
+    for lazy, every in zip(drawn_to_replan.seen, drawn_every_step.seen, strict=True):
+        assert list(lazy) == list(CAMERAS)
+        for name in CAMERAS:
+            np.testing.assert_array_equal(lazy[name], every[name])
 
 
 def test_worker_processes_give_the_in_process_results(tmp_path: Path) -> None:

@@ -135,3 +135,33 @@ def test_an_episode_does_not_depend_on_the_previous_one() -> None:
         np.testing.assert_array_equal(rollout(1), first)
     finally:
         env.close()
+
+
+def test_steps_without_drawing_leave_the_next_drawn_images_unchanged() -> None:
+    # The evaluator draws the cameras only for the observations a chunk policy replans from;
+    # the images it then sees must be the ones drawing every step gives.
+    actions = np.random.default_rng(0).uniform(-1, 1, size=(17, 7))
+    every = make_env("lift", cameras=("agentview", "eye_in_hand"), image_size=32, seed=5)
+    lazy = make_env("lift", cameras=("agentview", "eye_in_hand"), image_size=32, seed=5)
+    try:
+        every.reset(5)
+        lazy.reset(5)
+        for step, action in enumerate(actions, start=1):
+            drawn = step % 8 == 0
+            full, *_ = every.step(action)
+            part, *_ = lazy.step(action, render=drawn)
+            np.testing.assert_array_equal(part.state, full.state)
+            if drawn:
+                assert sorted(part.images) == ["agentview", "eye_in_hand"]
+                for name, image in full.images.items():
+                    np.testing.assert_array_equal(part.images[name], image)
+            else:
+                assert part.images == {}
+        # Resetting draws again even after a step that did not.
+        assert sorted(lazy.reset(6).images) == ["agentview", "eye_in_hand"]
+        np.testing.assert_array_equal(
+            lazy.reset(5).images["agentview"], every.reset(5).images["agentview"]
+        )
+    finally:
+        every.close()
+        lazy.close()
