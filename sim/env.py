@@ -131,7 +131,9 @@ class SimEnv:
             blank = np.zeros((self.image_size, self.image_size, 3), np.uint8)
 
             @sensor(modality=draw.__modality__)
-            def gated(obs_cache: dict[str, Any], draw: Any = draw, blank: np.ndarray = blank):
+            def gated(
+                obs_cache: dict[str, Any], draw: Any = draw, blank: np.ndarray = blank
+            ) -> np.ndarray:
                 return draw(obs_cache) if self._cameras_drawn else blank
 
             self.raw.modify_observable(name, "sensor", gated)
