@@ -11,7 +11,7 @@ import numpy as np
 
 from sim.errors import SimError
 from sim.observation import CAMERAS, Observation, from_robosuite
-from sim.render import RenderMode, RenderSettings, apply_render_settings
+from sim.render import RenderMode, RenderSettings, apply_render_settings, make_context_current
 from sim.tasks import TaskSpec, get_task
 
 CONTROL_FREQ = 20  # Hz; one action per control step
@@ -134,7 +134,10 @@ class SimEnv:
             def gated(
                 obs_cache: dict[str, Any], draw: Any = draw, blank: np.ndarray = blank
             ) -> np.ndarray:
-                return draw(obs_cache) if self._cameras_drawn else blank
+                if not self._cameras_drawn:
+                    return blank
+                make_context_current(self.raw)
+                return draw(obs_cache)
 
             self.raw.modify_observable(name, "sensor", gated)
 

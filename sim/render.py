@@ -60,3 +60,17 @@ def apply_render_settings(env: Any, settings: RenderSettings, image_size: int) -
     context._set_mujoco_context_and_buffers()
     context.scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = int(settings.shadows)
     context.scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = int(settings.reflections)
+
+
+def make_context_current(env: Any) -> None:
+    """Make `env`'s offscreen GL context the current one, before it draws.
+
+    robosuite's renderer makes its context current only when it is created, then draws into
+    whichever context is current: with two environments alive in one process the older one
+    drew with the newer one's buffers (garbage images), and closing any environment left none
+    current. Measured here: a Lift image differed by 218/255 on average after a second
+    environment was made.
+    """
+    context = env.sim._render_context_offscreen
+    if context is not None:
+        context.gl_ctx.make_current()

@@ -134,8 +134,6 @@ def test_the_policy_sees_the_same_images_whether_or_not_every_step_is_drawn(
     tmp_path: Path,
 ) -> None:
     # A video draws every step; otherwise only the observations the policy replans from are.
-    # Its own environment: closing another environment of the process (as the pool tests do)
-    # changes what a live one renders (robosuite/EGL), which would hide what this compares.
     actions = np.random.default_rng(1).uniform(-1, 1, size=(40, 7)).astype(np.float32)
     with make_env("lift", cameras=CAMERAS, image_size=IMAGE_SIZE) as env:
         drawn_every_step = ReplayPolicy(actions, 8)

@@ -165,3 +165,23 @@ def test_steps_without_drawing_leave_the_next_drawn_images_unchanged() -> None:
     finally:
         every.close()
         lazy.close()
+
+
+def test_each_environment_draws_its_own_scene_beside_others() -> None:
+    # An evaluation worker keeps one environment per task alive, and robosuite draws into
+    # whichever GL context is current: the older environment must still draw its own scene,
+    # and closing one must not blank the others.
+    lift = make_env("lift", cameras=("agentview",), image_size=32, seed=1)
+    try:
+        alone = lift.reset(1).images["agentview"]
+        can = make_env("pick-place-can", cameras=("agentview",), image_size=32, seed=1)
+        try:
+            can_image = can.reset(1).images["agentview"]
+            assert np.abs(can_image.astype(int) - alone).mean() > 5  # two different scenes
+            np.testing.assert_array_equal(lift.reset(1).images["agentview"], alone)
+            np.testing.assert_array_equal(can.reset(1).images["agentview"], can_image)
+        finally:
+            can.close()
+        np.testing.assert_array_equal(lift.reset(1).images["agentview"], alone)
+    finally:
+        lift.close()
