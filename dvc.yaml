@@ -17,14 +17,16 @@ stages:
     outs: [data/shards]
 
   # One train and one evaluate stage per entry of `runs` (params.yaml): train@<name>,
-  # evaluate@<name>, the run folder data/runs/<name>.
+  # evaluate@<name>, the run folder data/runs/<name>. DVC deletes a stage's outputs before it
+  # reruns it; a run in progress lives in data/work/ (named by its inputs), so a killed
+  # `dvc repro` continues the run from its last checkpoint instead of starting it again.
   train:
     foreach: ${runs}
     do:
       cmd: >-
         sce-train --shards data/shards --tasks "${record.tasks}" --method ${item.method}
         --seed ${item.seed} --config params.yaml --config-section train
-        --out data/runs/${key} --quiet
+        --out data/runs/${key} --work-dir data/work --quiet
       deps: [data/shards]
       params: [train, record.tasks]
       outs:

@@ -2,7 +2,9 @@
 
 `sce-train --shards S --method M --out RUN_DIR` trains a fresh run; `--resume` finishes an
 interrupted one; `--continue RUN_DIR` trains the tasks appended to the shards since the run
-ended. Under `torchrun --nproc-per-node N` the same command trains data-parallel.
+ended; `--work-dir W` trains in a folder of W named by the inputs and moves the finished run to
+`--out`, so that an interrupted run continues even after `--out` was deleted (DVC's stage). Under
+`torchrun --nproc-per-node N` the same command trains data-parallel.
 """
 
 from __future__ import annotations
@@ -16,7 +18,9 @@ import typer
 
 from train.config import METHODS, load_config, override
 from train.errors import TrainError
+from train.run_dir import RunDir
 from train.trainer import TrainRequest, train
+from train.work_dir import fingerprint, publish, work_folder
 
 app = typer.Typer(add_completion=False, help=__doc__, no_args_is_help=True)
 
@@ -68,6 +72,14 @@ def main(
             "(with the run's saved config.yaml; other settings are ignored)."
         ),
     ] = False,
+    work_dir: Annotated[
+        Path | None,
+        typer.Option(
+            help="Train in WORK_DIR/<out name>-<fingerprint of config, shards and stages> and "
+            "move the finished run into --out; an interrupted invocation with the same inputs "
+            "continues there. For pipelines that delete --out before rerunning (DVC)."
+        ),
+    ] = None,
     continue_run: Annotated[
         Path | None,
         typer.Option(
@@ -120,6 +132,17 @@ def main(
             raise TrainError("give --out RUN_DIR (or --continue RUN_DIR)")
         if tasks is not None and stages is not None:
             raise TrainError("give --tasks or --stages, not both")
+        if work_dir is not None and (resume or continue_run is not None):
+            raise TrainError("--work-dir resumes by itself: give neither --resume nor --continue")
+        if work_dir is not None and int(os.environ.get("WORLD_SIZE", "1")) > 1:
+            raise TrainError("--work-dir is for single-process runs, not under torchrun")
+        stage_tasks = [t.strip() for t in tasks.split(",") if t.strip()] if tasks else None
+        work = None
+        if work_dir is not None:
+            key = fingerprint(resolved, shards, stage_tasks, stages, pretrain_shards)
+            work, resume = work_folder(work_dir, target, key)
+            if resume:
+                typer.echo(f"sce-train: continuing the interrupted run in {work}", err=True)
         after = None
         if eval_episodes > 0:
             from evaluate.stage_eval import stage_callback
@@ -128,10 +151,10 @@ def main(
         run = train(
             TrainRequest(
                 shards=shards,
-                out=target,
+                out=work or target,
                 config=resolved,
                 stages_file=stages,
-                stage_tasks=[t.strip() for t in tasks.split(",") if t.strip()] if tasks else None,
+                stage_tasks=stage_tasks,
                 resume=resume,
                 continue_run=continue_run is not None,
                 pretrain_shards=pretrain_shards,
@@ -143,8 +166,12 @@ def main(
         typer.echo(f"sce-train: error: {err}", err=True)
         raise typer.Exit(1) from err
     except KeyboardInterrupt:
-        typer.echo("sce-train: interrupted; rerun with --resume to continue", err=True)
+        again = "the same command" if work_dir is not None else "with --resume"
+        typer.echo(f"sce-train: interrupted; rerun {again} to continue", err=True)
         sys.exit(130)
+    if work is not None:
+        publish(work, target)
+        run = RunDir(target)
     if os.environ.get("RANK", "0") == "0":  # under torchrun, once
         typer.echo(f"run: {run.root}")
 

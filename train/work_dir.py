@@ -1,0 +1,68 @@
+"""A run trained in a work folder named by its inputs, then moved to its final place.
+
+DVC deletes a stage's outputs before it runs the stage again, so a training run killed halfway
+(a crash, the end of a working session) would start from scratch under `dvc repro`. With
+`sce-train --work-dir W`, the run lives in `W/<out name>-<fingerprint>/` until it is finished and
+is then moved into `--out`; an interrupted invocation with the same inputs (config, shards,
+stages) finds its folder and continues from the last checkpoint, and different inputs get a
+different folder, so a changed parameter never resumes an old run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+from pathlib import Path
+
+from train.config import TrainConfig, dump_config
+from train.errors import TrainError
+
+PLAN = "stages.json"
+
+
+def fingerprint(
+    config: TrainConfig,
+    shards: Path,
+    stage_tasks: list[str] | None = None,
+    stages_file: Path | None = None,
+    pretrain_shards: Path | None = None,
+) -> str:
+    """16 hex digits naming everything that decides a run's result."""
+    digest = hashlib.sha256(dump_config(config).encode())
+    digest.update(repr(stage_tasks).encode())
+    for path in (shards / "manifest.json", stages_file, pretrain_shards):
+        if path is not None and path.is_dir():
+            path = path / "manifest.json"
+        digest.update(path.read_bytes() if path is not None and path.is_file() else b"-")
+    return digest.hexdigest()[:16]
+
+
+def work_folder(work_dir: Path, out: Path, key: str) -> tuple[Path, bool]:
+    """The folder to train in and whether it holds a run to resume. Folders of the same
+    `--out` made for other inputs are stale and removed."""
+    work = work_dir / f"{out.name}-{key}"
+    for stale in work_dir.glob(f"{out.name}-*"):
+        if stale != work and stale.is_dir():
+            shutil.rmtree(stale)
+    resume = (work / PLAN).is_file()
+    if work.exists() and not resume:  # killed before its plan was written: nothing to keep
+        shutil.rmtree(work)
+    return work, resume
+
+
+def publish(work: Path, out: Path) -> None:
+    """Move a finished run's files into `out`, replacing what they replace and leaving the rest
+    (another stage's outputs, e.g. `eval/`), then remove the work folder."""
+    if not (work / PLAN).is_file():
+        raise TrainError(f"{work}: no finished run to move to {out}")
+    out.mkdir(parents=True, exist_ok=True)
+    # The plan goes last: a reader that finds stages.json in `out` finds the whole run.
+    entries = sorted(work.iterdir(), key=lambda p: p.name == PLAN)
+    for entry in entries:
+        target = out / entry.name
+        if target.is_dir() and not target.is_symlink():
+            shutil.rmtree(target)
+        elif target.exists() or target.is_symlink():
+            target.unlink()
+        shutil.move(str(entry), str(target))  # a rename on one filesystem
+    work.rmdir()
