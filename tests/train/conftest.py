@@ -6,15 +6,20 @@ with a tiny model config; every test copies what it changes.
 
 from __future__ import annotations
 
+import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
+import torch
 
-from train.config import DataConfig, ModelConfig, OptimConfig, TrainConfig
+from train.config import DataConfig, ModelConfig, OptimConfig, TrainConfig, dump_config
 
 TASKS = ("lift", "stack", "pick-place-can")
 DEMOS = 3
+REPO = Path(__file__).resolve().parents[2]
 
 
 def record_and_annotate(root: Path, tasks: tuple[str, ...], demos: int, out: Path) -> Path:
@@ -63,4 +68,26 @@ def tiny_config(method: str = "sce", steps: int = 6, **optim: object) -> TrainCo
             steps_per_stage=steps, batch_size=8, warmup_steps=2, checkpoint_every=3, log_every=2,
             **optim,  # type: ignore[arg-type]
         ),
+    )
+
+
+def stage_weights(run: Path, stage: int) -> dict[str, torch.Tensor]:
+    data = torch.load(run / "checkpoints" / f"stage_{stage:02d}.pt", weights_only=True)
+    return data["model"]
+
+
+def tiny_cli_args(shards: Path, tmp_path: Path, steps: int) -> list[object]:
+    """`sce-train` flags for a tiny `sce` run (its config written into tmp_path)."""
+    config = tmp_path / "tiny.yaml"
+    config.write_text(dump_config(tiny_config("sce", steps=steps)))
+    return ["--shards", shards, "--config", config, "--quiet"]
+
+
+def run_kill_driver(
+    *args: object, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess[str]:
+    """`sce-train` in a subprocess through tests/train/kill_driver.py (SCE_TEST_KILL in env)."""
+    return subprocess.run(
+        [sys.executable, "-m", "tests.train.kill_driver", *map(str, args)],
+        cwd=REPO, capture_output=True, text=True, env={**os.environ, **(env or {})}, timeout=600,
     )

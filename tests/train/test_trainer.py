@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -13,7 +12,7 @@ import pytest
 import torch
 import yaml
 
-from tests.train.conftest import TASKS, tiny_config
+from tests.train.conftest import TASKS, run_kill_driver, stage_weights, tiny_cli_args, tiny_config
 from train import shard_reader
 from train.config import METHODS, TrainConfig, dump_config
 from train.errors import TrainError
@@ -21,11 +20,6 @@ from train.run_dir import Plan, RunDir
 from train.trainer import TrainRequest, train
 
 REPO = Path(__file__).resolve().parents[2]
-
-
-def _weights(run: Path, stage: int) -> dict[str, torch.Tensor]:
-    data = torch.load(run / "checkpoints" / f"stage_{stage:02d}.pt", weights_only=True)
-    return data["model"]
 
 
 def _run(shards: Path, out: Path, config: TrainConfig, **kwargs: object) -> RunDir:
@@ -102,28 +96,19 @@ def test_normalisation_uses_only_the_stage_data(shards: Path, tmp_path: Path) ->
     assert first == expected
 
 
-def _cli(*args: object, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "tests.train.kill_driver", *map(str, args)],
-        cwd=REPO, capture_output=True, text=True, env={**os.environ, **(env or {})}, timeout=600,
-    )
-
-
 def test_resume_after_kill_matches_an_uninterrupted_run(shards: Path, tmp_path: Path) -> None:
-    config = tmp_path / "tiny.yaml"
-    config.write_text(dump_config(tiny_config("sce", steps=8)))
-    base = ["--shards", shards, "--config", config, "--quiet"]
-    whole = _cli(*base, "--out", tmp_path / "whole")
+    base = tiny_cli_args(shards, tmp_path, steps=8)
+    whole = run_kill_driver(*base, "--out", tmp_path / "whole")
     assert whole.returncode == 0, whole.stderr
     # killed inside stage 1 after step 5 (checkpoints at 3 and 6: steps 4-5 are lost)
-    killed = _cli(*base, "--out", tmp_path / "killed", env={"SCE_TEST_KILL": "1:5"})
+    killed = run_kill_driver(*base, "--out", tmp_path / "killed", env={"SCE_TEST_KILL": "1:5"})
     assert killed.returncode == -9
     assert RunDir(tmp_path / "killed").completed_stages() == [0]
     assert torch.load(tmp_path / "killed/checkpoints/last.pt", weights_only=True)["step"] == 3
-    resumed = _cli(*base, "--out", tmp_path / "killed", "--resume")
+    resumed = run_kill_driver(*base, "--out", tmp_path / "killed", "--resume")
     assert resumed.returncode == 0, resumed.stderr
     for stage in range(len(TASKS)):
-        a, b = _weights(tmp_path / "whole", stage), _weights(tmp_path / "killed", stage)
+        a, b = stage_weights(tmp_path / "whole", stage), stage_weights(tmp_path / "killed", stage)
         assert a.keys() == b.keys()
         for name in a:
             assert torch.equal(a[name], b[name]), (stage, name)
@@ -135,7 +120,7 @@ def test_two_process_ddp_matches_a_single_process(shards: Path, tmp_path: Path) 
     args = ["--shards", shards, "--config", config, "--quiet", "--stages"]
     stages = tmp_path / "stages.yaml"
     stages.write_text("[lift, stack]\n")
-    single = _cli(*args, stages, "--out", tmp_path / "single")
+    single = run_kill_driver(*args, stages, "--out", tmp_path / "single")
     assert single.returncode == 0, single.stderr
     ddp = subprocess.run(
         [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", "2",
@@ -144,7 +129,7 @@ def test_two_process_ddp_matches_a_single_process(shards: Path, tmp_path: Path) 
     )
     assert ddp.returncode == 0, ddp.stderr[-3000:]
     for stage in (0, 1):
-        a, b = _weights(tmp_path / "single", stage), _weights(tmp_path / "ddp", stage)
+        a, b = stage_weights(tmp_path / "single", stage), stage_weights(tmp_path / "ddp", stage)
         for name in a:
             x, y = _without_gauge(name, a[name]), _without_gauge(name, b[name])
             torch.testing.assert_close(x, y, rtol=1e-4, atol=2e-6, msg=name)
@@ -201,17 +186,17 @@ def test_continue_trains_only_the_appended_tasks(demo_root: Path, tmp_path: Path
 
 
 def test_bad_inputs_fail_with_one_line(tmp_path: Path, shards: Path) -> None:
-    result = _cli("--shards", tmp_path / "nope", "--out", tmp_path / "run")
+    result = run_kill_driver("--shards", tmp_path / "nope", "--out", tmp_path / "run")
     assert result.returncode == 1
     assert "manifest" in result.stderr and str(tmp_path / "nope") in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
     (tmp_path / "run").mkdir()
     (tmp_path / "run" / "stages.json").write_text("{}")
-    result = _cli("--shards", shards, "--out", tmp_path / "run")
+    result = run_kill_driver("--shards", shards, "--out", tmp_path / "run")
     assert result.returncode == 1 and "already holds a run" in result.stderr
-    result = _cli("--shards", shards, "--out", tmp_path / "x", "--method", "nonsense")
+    result = run_kill_driver("--shards", shards, "--out", tmp_path / "x", "--method", "nonsense")
     assert result.returncode == 1 and "unknown method" in result.stderr
-    result = _cli("--shards", shards, "--out", tmp_path / "y", "--set", "optim.bogus=1")
+    result = run_kill_driver("--shards", shards, "--out", tmp_path / "y", "--set", "optim.bogus=1")
     assert result.returncode == 1 and "bogus" in result.stderr
 
 
@@ -248,10 +233,10 @@ def test_tasks_flag_orders_the_stages(shards: Path, tmp_path: Path) -> None:
 def test_eval_episodes_evaluates_in_closed_loop_after_every_stage(
     shards: Path, tmp_path: Path
 ) -> None:
-    config = tmp_path / "tiny.yaml"
-    config.write_text(dump_config(tiny_config("sce", steps=2)))
-    result = _cli("--shards", shards, "--config", config, "--quiet", "--tasks", "lift,stack",
-                  "--eval-episodes", "1", "--out", tmp_path / "run")
+    base = tiny_cli_args(shards, tmp_path, steps=2)
+    result = run_kill_driver(
+        *base, "--tasks", "lift,stack", "--eval-episodes", "1", "--out", tmp_path / "run"
+    )
     assert result.returncode == 0, result.stderr[-2000:]
     assert "stage 1 closed-loop success" in result.stdout
     metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
@@ -261,7 +246,7 @@ def test_eval_episodes_evaluates_in_closed_loop_after_every_stage(
 @pytest.mark.parametrize("trainable", ["adapters", "all"])
 def test_what_trains_after_the_first_stage(trainable: str, shards: Path, tmp_path: Path) -> None:
     run = _run(shards, tmp_path / trainable, tiny_config("sce", steps=2, trainable=trainable))
-    first, second = _weights(run.root, 0), _weights(run.root, 1)
+    first, second = stage_weights(run.root, 0), stage_weights(run.root, 1)
     backbone = [k for k in first if not k.startswith(("adapters.", "skill_head."))]
     frozen = all(torch.equal(first[k], second[k]) for k in backbone)
     assert frozen == (trainable == "adapters")

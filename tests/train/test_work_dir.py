@@ -2,44 +2,30 @@
 
 from __future__ import annotations
 
-import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import torch
 
-from tests.train.conftest import TASKS, tiny_config
-from train.config import dump_config
+from tests.train.conftest import (
+    TASKS,
+    run_kill_driver,
+    stage_weights,
+    tiny_cli_args,
+    tiny_config,
+)
 from train.errors import TrainError
 from train.run_dir import RunDir
 from train.work_dir import fingerprint, publish, work_folder
 
-REPO = Path(__file__).resolve().parents[2]
-
-
-def _cli(*args: object, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "tests.train.kill_driver", *map(str, args)],
-        cwd=REPO, capture_output=True, text=True, env={**os.environ, **(env or {})}, timeout=600,
-    )
-
-
-def _weights(run: Path, stage: int) -> dict[str, torch.Tensor]:
-    path = run / "checkpoints" / f"stage_{stage:02d}.pt"
-    return torch.load(path, weights_only=False)["model"]
-
 
 def test_a_killed_run_continues_after_its_out_was_deleted(shards: Path, tmp_path: Path) -> None:
-    config = tmp_path / "tiny.yaml"
-    config.write_text(dump_config(tiny_config("sce", steps=8)))
-    base = ["--shards", shards, "--config", config, "--quiet"]
-    whole = _cli(*base, "--out", tmp_path / "whole")
+    base = tiny_cli_args(shards, tmp_path, steps=8)
+    whole = run_kill_driver(*base, "--out", tmp_path / "whole")
     assert whole.returncode == 0, whole.stderr
     work, out = tmp_path / "work", tmp_path / "run"
-    killed = _cli(*base, "--out", out, "--work-dir", work, env={"SCE_TEST_KILL": "1:5"})
+    killed = run_kill_driver(*base, "--out", out, "--work-dir", work, env={"SCE_TEST_KILL": "1:5"})
     assert killed.returncode == -9
     assert not (out / "stages.json").exists()  # nothing half-finished in --out
     [folder] = list(work.iterdir())
@@ -47,13 +33,13 @@ def test_a_killed_run_continues_after_its_out_was_deleted(shards: Path, tmp_path
     # What `dvc repro` does before it runs the stage again: --out goes, other outputs stay.
     shutil.rmtree(out, ignore_errors=True)
     (out / "eval").mkdir(parents=True)
-    resumed = _cli(*base, "--out", out, "--work-dir", work)
+    resumed = run_kill_driver(*base, "--out", out, "--work-dir", work)
     assert resumed.returncode == 0, resumed.stderr
     assert "continuing the interrupted run" in resumed.stderr
     assert list(work.iterdir()) == [] and (out / "eval").is_dir()
     assert RunDir(out).completed_stages() == list(range(len(TASKS)))
     for stage in range(len(TASKS)):
-        a, b = _weights(tmp_path / "whole", stage), _weights(out, stage)
+        a, b = stage_weights(tmp_path / "whole", stage), stage_weights(out, stage)
         for name in a:
             assert torch.equal(a[name], b[name]), (stage, name)
 
