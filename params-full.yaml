@@ -6,6 +6,8 @@
 # step drawn, cores shared with the test suite; the evaluator now draws one step in 8): ~1-1.5 h
 # per run. er-s0's diagonal of R is >= 50 % for only 3 of the 9 tasks (stack and the nut
 # assemblies 0 %), below the size this profile must reach before its other runs are worth it.
+# Single-task probes on pick-place-milk (docs/RESULTS.md) stayed at 30-45 % with 48 demos,
+# 6000 steps, a 1.12 M-parameter model or 84 px, so this stays the cheapest measured size.
 # Run it run by run, seed 0 of the main table first (docs/RESULTS.md, "The full profile"):
 #   cp params-full.yaml params.yaml
 #   for run in er-s0 sce-s0 sequential-s0 task-moe-s0 ...; do dvc repro evaluate@$run; done

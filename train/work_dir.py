@@ -18,6 +18,7 @@ from train.config import TrainConfig, dump_config
 from train.errors import TrainError
 
 PLAN = "stages.json"
+HEX = "0123456789abcdef"
 
 
 def fingerprint(
@@ -42,7 +43,10 @@ def work_folder(work_dir: Path, out: Path, key: str) -> tuple[Path, bool]:
     `--out` made for other inputs are stale and removed."""
     work = work_dir / f"{out.name}-{key}"
     for stale in work_dir.glob(f"{out.name}-*"):
-        if stale != work and stale.is_dir():
+        base, _, other = stale.name.rpartition("-")
+        # `er` must not take `er-s0-<key>` for its own: the name is <out name>-<16 hex digits>.
+        mine = base == out.name and len(other) == len(key) and set(other) <= set(HEX)
+        if mine and stale != work and stale.is_dir():
             shutil.rmtree(stale)
     resume = (work / PLAN).is_file()
     if work.exists() and not resume:  # killed before its plan was written: nothing to keep

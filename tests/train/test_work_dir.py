@@ -55,11 +55,13 @@ def test_other_inputs_get_another_folder_and_stale_ones_go(shards: Path, tmp_pat
     old = work_dir / "run-0123456789abcdef"
     old.mkdir(parents=True)
     (old / "stages.json").write_text("{}")
-    other = work_dir / "other-0123456789abcdef"
-    other.mkdir()
+    others = [work_dir / "other-0123456789abcdef", work_dir / "run-s0-0123456789abcdef"]
+    for other in others:
+        other.mkdir()
     folder, resume = work_folder(work_dir, tmp_path / "run", key)
     assert folder == work_dir / f"run-{key}" and not resume
-    assert not old.exists() and other.exists()  # another run's folder is left alone
+    assert not old.exists()
+    assert all(other.exists() for other in others)  # other runs' folders are left alone
 
 
 def test_publish_needs_a_finished_plan(tmp_path: Path) -> None:
