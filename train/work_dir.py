@@ -16,8 +16,8 @@ from pathlib import Path
 
 from train.config import TrainConfig, dump_config
 from train.errors import TrainError
+from train.run_dir import RunDir
 
-PLAN = "stages.json"
 HEX = "0123456789abcdef"
 
 
@@ -48,7 +48,7 @@ def work_folder(work_dir: Path, out: Path, key: str) -> tuple[Path, bool]:
         mine = base == out.name and len(other) == len(key) and set(other) <= set(HEX)
         if mine and stale != work and stale.is_dir():
             shutil.rmtree(stale)
-    resume = (work / PLAN).is_file()
+    resume = RunDir(work).plan.is_file()
     if work.exists() and not resume:  # killed before its plan was written: nothing to keep
         shutil.rmtree(work)
     return work, resume
@@ -57,11 +57,12 @@ def work_folder(work_dir: Path, out: Path, key: str) -> tuple[Path, bool]:
 def publish(work: Path, out: Path) -> None:
     """Move a finished run's files into `out`, replacing what they replace and leaving the rest
     (another stage's outputs, e.g. `eval/`), then remove the work folder."""
-    if not (work / PLAN).is_file():
+    plan = RunDir(work).plan
+    if not plan.is_file():
         raise TrainError(f"{work}: no finished run to move to {out}")
     out.mkdir(parents=True, exist_ok=True)
     # The plan goes last: a reader that finds stages.json in `out` finds the whole run.
-    entries = sorted(work.iterdir(), key=lambda p: p.name == PLAN)
+    entries = sorted(work.iterdir(), key=lambda p: p == plan)
     for entry in entries:
         target = out / entry.name
         if target.is_dir() and not target.is_symlink():

@@ -12,14 +12,19 @@ import pytest
 import torch
 import yaml
 
-from tests.train.conftest import TASKS, run_kill_driver, stage_weights, tiny_cli_args, tiny_config
+from tests.train.conftest import (
+    REPO,
+    TASKS,
+    run_kill_driver,
+    stage_weights,
+    tiny_cli_args,
+    tiny_config,
+)
 from train import shard_reader
 from train.config import METHODS, TrainConfig, dump_config
 from train.errors import TrainError
 from train.run_dir import Plan, RunDir
 from train.trainer import TrainRequest, train
-
-REPO = Path(__file__).resolve().parents[2]
 
 
 def _run(shards: Path, out: Path, config: TrainConfig, **kwargs: object) -> RunDir:
