@@ -6,20 +6,23 @@ stages:
     cmd: >-
       sce-sim record --tasks "${record.tasks}" --demos-per-task ${record.demos_per_task}
       --image-size ${record.image_size} --cameras ${record.cameras} --format ${record.format}
-      --seed ${record.seed} --out data/demos
+      --seed ${record.seed} --state ${record.state} --out data/demos --work-dir data/work
     params: [record]
     outs: [data/demos]
 
   annotate:
-    cmd: sce-annotate data/demos --out data/shards --workers ${annotate.workers} --quiet
+    cmd: >-
+      sce-annotate data/demos --out data/shards --workers ${annotate.workers}
+      --state ${annotate.state} --quiet
     deps: [data/demos]
     params: [annotate]
     outs: [data/shards]
 
   # One train and one evaluate stage per entry of `runs` (params.yaml): train@<name>,
   # evaluate@<name>, the run folder data/runs/<name>. DVC deletes a stage's outputs before it
-  # reruns it; a run in progress lives in data/work/ (named by its inputs), so a killed
-  # `dvc repro` continues the run from its last checkpoint instead of starting it again.
+  # reruns it; a recording or a run in progress lives in data/work/ (named by its inputs), so a
+  # killed `dvc repro` continues it (from the demos recorded, from the last checkpoint) instead
+  # of starting it again.
   train:
     foreach: ${runs}
     do:

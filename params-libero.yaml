@@ -27,9 +27,11 @@ record:
   cameras: agentview       # one camera: 1.6x the speed of two in LIBERO's scene
   format: hdf5             # LIBERO's own layout (the only one for LIBERO tasks)
   seed: 0                  # not used for LIBERO: the initial states decide the demos
+  state: robot             # LIBERO observes the robot state only (no object state)
 
 annotate:
   workers: 2
+  state: robot
 
 train:
   threads: 2

@@ -10,9 +10,11 @@ record:
   cameras: agentview,eye_in_hand
   format: hdf5
   seed: 0
+  state: robot                       # or robot+objects: the objects' poses too (hdf5)
 
 annotate:
   workers: 1
+  state: robot                       # observation.state: robot, or robot+objects
 
 # A TrainConfig (train/config.py), read by `sce-train --config params.yaml --config-section train`;
 # method and seed come from the matrix below.

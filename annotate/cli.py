@@ -278,6 +278,14 @@ def run_command(
         str | None, typer.Option(help="Comma-separated cameras to store (default: all).")
     ] = None,
     jpeg_quality: Annotated[int | None, typer.Option(help="JPEG quality of stored frames.")] = None,
+    state: Annotated[
+        str | None,
+        typer.Option(
+            help="observation.state: robot (eef pose, gripper, joints; "
+            "the default) or robot+objects (then each demo's object "
+            "observation, HDF5 obs/object, which every demo must have)."
+        ),
+    ] = None,
     embedder_path: Annotated[
         Path | None, typer.Option(help="Local sentence-embedding model folder for matching "
                                   "candidate skill names by meaning (default: names only).")
@@ -322,6 +330,7 @@ def run_command(
                     "workers": workers, "executor": executor, "ray_address": ray_address,
                     "flush_every": flush_every, "jpeg_quality": jpeg_quality, "format": fmt,
                     "skip_bad": skip_bad or None,
+                    "state": state,
                     "cameras": tuple(c for c in cameras.split(",") if c) if cameras else None,
                 },
                 "match": {"embedder_path": embedder_path, "threshold": match_threshold},

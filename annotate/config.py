@@ -27,6 +27,8 @@ from annotate.segment_config import SegmentConfig
 from skillbase import DEFAULT_THRESHOLD
 
 Executor = Literal["local", "ray"]
+# `observation.state` modes (the same names as `sce-sim record --state`).
+STATE_MODES = ("robot", "robot+objects")
 # Pipeline settings that change how a run executes, not what it writes (a resumed run may
 # change them).
 EXECUTION_SETTINGS = ("workers", "executor", "ray_address", "skip_bad")
@@ -45,6 +47,8 @@ class PipelineConfig:
     cameras: cameras to store (None: every camera of the first episode).
     skip_bad: record unreadable inputs with their reason and go on.
     format: force one input format (None: detect).
+    state: what `observation.state` holds: "robot" (eef pose, gripper, joints) or
+        "robot+objects" (followed by each demo's object observation, HDF5 `obs/object`).
     """
 
     workers: int = 1
@@ -56,8 +60,12 @@ class PipelineConfig:
     cameras: tuple[str, ...] | None = None
     skip_bad: bool = False
     format: str | None = None
+    state: str = "robot"
 
     def __post_init__(self) -> None:
+        if self.state not in STATE_MODES:
+            known = ", ".join(STATE_MODES)
+            raise AnnotateError(f"state must be one of {known}, got {self.state!r}")
         if self.workers < 1:
             raise AnnotateError(f"workers must be >= 1, got {self.workers}")
         if self.executor not in ("local", "ray"):
@@ -127,6 +135,8 @@ class AnnotateConfig:
         out = {section: dict(values) for section, values in settings.items()}
         # Runs recorded before the match section existed matched by names only (the defaults).
         out.setdefault("match", {"embedder_path": None, "threshold": DEFAULT_THRESHOLD})
+        # ... and before `state` existed, stored the robot state only.
+        out.setdefault("pipeline", {}).setdefault("state", "robot")
         for key in EXECUTION_SETTINGS:
             out.get("pipeline", {}).pop(key, None)
         return out

@@ -38,7 +38,9 @@ class Demo:
     timestamps float64 (T,) seconds from the first frame, strictly increasing;
     images camera -> uint8 (T, H, W, 3) RGB top row first (may be empty);
     eef_pos float32 (T, 3) m; eef_quat float32 (T, 4) xyzw; gripper float32 (T,) opening in
-    [0, 1], 1 = open; joints float32 (T, J) rad or None; actions float32 (T, A) as recorded.
+    [0, 1], 1 = open; joints float32 (T, J) rad or None; actions float32 (T, A) as recorded;
+    objects float32 (T, K) the recorded object observation or None, its columns named by
+    object_names.
     """
 
     episode_id: str
@@ -53,6 +55,8 @@ class Demo:
     actions: np.ndarray
     source: Source
     sync: SyncReport = field(default_factory=SyncReport)
+    objects: np.ndarray | None = None
+    object_names: tuple[str, ...] = ()
 
     @property
     def length(self) -> int:
@@ -103,6 +107,7 @@ def validate(demo: Demo) -> Demo:
         "gripper": demo.gripper,
         "joints": demo.joints,
         "actions": demo.actions,
+        "objects": demo.objects,
         **{f"images.{cam}": image for cam, image in demo.images.items()},
     }
     widths = {"eef_pos": 3, "eef_quat": 4}
@@ -116,6 +121,11 @@ def validate(demo: Demo) -> Demo:
         if array.dtype.kind == "f" and not np.all(np.isfinite(array)):
             rows = np.unique(np.nonzero(~np.isfinite(array))[0])
             raise bad(f"{name} holds NaN or infinite values (first at frame {rows[0]})")
+    if demo.objects is not None and demo.objects.shape[1:] != (len(demo.object_names),):
+        raise bad(
+            f"objects must be (T, {len(demo.object_names)}) as its names say, "
+            f"got {demo.objects.shape}"
+        )
     for cam, image in demo.images.items():
         if image.dtype != np.uint8 or image.ndim != 4 or image.shape[-1] != 3:
             raise bad(f"images.{cam} must be uint8 (T, H, W, 3), got {image.dtype} {image.shape}")

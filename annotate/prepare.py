@@ -26,7 +26,8 @@ from annotate.shards import state_names
 class PreparedEpisode:
     """One episode after Phase 1, ready for grounding and writing.
 
-    state float32 (T, 8 + J) laid out as `shards.state_names(J)`; action float32 (T, A);
+    state float32 (T, 8 + J [+ K]) laid out as `shards.state_names(J[, object names])`;
+    action float32 (T, A);
     images camera -> T JPEG byte strings; segments (start, end exclusive, boundary);
     views: what the grounder sees per segment; speed (T,) m/s and gripper (T,) for previews.
     """
@@ -141,9 +142,18 @@ def prepare_demo(demo: Demo, config: AnnotateConfig) -> PreparedEpisode:
             episode=demo.source.key,
         )
     joints = demo.joints if demo.joints is not None else np.zeros((demo.length, 0), np.float32)
-    state = np.concatenate(
-        [demo.eef_pos, demo.eef_quat, demo.gripper[:, None], joints], axis=1
-    ).astype(np.float32)
+    parts = [demo.eef_pos, demo.eef_quat, demo.gripper[:, None], joints]
+    object_names: tuple[str, ...] = ()
+    if config.pipeline.state == "robot+objects":
+        if demo.objects is None:
+            raise BadInputError(
+                demo.source.path,
+                "no object observation (obs/object) for --state robot+objects",
+                episode=demo.source.key,
+            )
+        parts.append(demo.objects)
+        object_names = demo.object_names
+    state = np.concatenate(parts, axis=1).astype(np.float32)
     quality = config.pipeline.jpeg_quality
     return PreparedEpisode(
         episode_id=demo.episode_id,
@@ -152,7 +162,7 @@ def prepare_demo(demo: Demo, config: AnnotateConfig) -> PreparedEpisode:
         source=demo.source,
         timestamps=demo.timestamps,
         state=state,
-        state_names=state_names(joints.shape[1]),
+        state_names=state_names(joints.shape[1], object_names),
         action=demo.actions.astype(np.float32),
         images={cam: [_jpeg(frame, quality) for frame in demo.images[cam]] for cam in chosen},
         segments=tuple((s.start, s.end, s.boundary) for s in result.segments),

@@ -52,8 +52,9 @@ class Layout:
         )
 
 
-def state_names(joints: int) -> tuple[str, ...]:
-    """The canonical state layout: eef position, quaternion (xyzw), gripper opening, joints."""
+def state_names(joints: int, objects: tuple[str, ...] = ()) -> tuple[str, ...]:
+    """The canonical state layout: eef position, quaternion (xyzw), gripper opening, joints,
+    then the object observation's columns when the run stores it (`--state robot+objects`)."""
     return (
         "eef_pos.x",
         "eef_pos.y",
@@ -64,6 +65,7 @@ def state_names(joints: int) -> tuple[str, ...]:
         "eef_quat.w",
         "gripper",
         *(f"joint.{i}" for i in range(joints)),
+        *objects,
     )
 
 

@@ -19,6 +19,7 @@ from evaluate.anchors import anchor_gaps, collect_anchors, load_anchors
 from evaluate.drift import LEVELS, feature_drift
 from evaluate.errors import EvaluateError
 from evaluate.policy import DEFAULT_LOADER, ChunkPolicy, PolicyFactory
+from evaluate.pool import policy_state_mode
 from evaluate.run_dir import RunInfo
 from evaluate.samples import DemoEpisode, task_episodes
 from evaluate.seeds import eval_seed
@@ -126,7 +127,12 @@ def anchor_analysis(
         states_dir = run.eval_dir(stage) / "states" / task
         anchors = load_anchors(states_dir, seeds, settings.anchor_fractions, settings.anchors)
         source = "saved"
-        env = make_task_env(task, cameras=tuple(final.cameras), image_size=final.image_size)
+        env = make_task_env(
+            task,
+            cameras=tuple(final.cameras),
+            image_size=final.image_size,
+            state=policy_state_mode(final),
+        )
         try:
             if len(anchors) < settings.anchors:
                 source = "rolled out"

@@ -24,6 +24,7 @@ from evaluate.rollout import run_episode
 from evaluate.threads import set_torch_threads, torch_threads
 from sim.env import SimEnv
 from sim.errors import SimError
+from sim.observation import state_mode_of
 from sim.task_env import make_task_env, resolve_task
 
 PolicyBuilder = Callable[[], ChunkPolicy]
@@ -78,6 +79,15 @@ def _save_states(path: Path, states: np.ndarray, positions: np.ndarray, success:
     os.replace(tmp, path)
 
 
+def policy_state_mode(policy: ChunkPolicy) -> str:
+    """The environment state mode `policy` was trained on (`state_names` is optional: a policy
+    without it, a scripted expert or a test policy, reads the robot state)."""
+    try:
+        return state_mode_of(tuple(getattr(policy, "state_names", ())))
+    except ValueError as error:
+        raise EvaluateError(str(error)) from error
+
+
 class Worker:
     """A policy and one environment per task, made on first use."""
 
@@ -97,7 +107,10 @@ class Worker:
             if video and not cameras:  # a state-only policy still gets a camera to film
                 cameras = (self.video_camera,)
             self._envs[key] = make_task_env(
-                task, cameras=cameras, image_size=self.policy.image_size
+                task,
+                cameras=cameras,
+                image_size=self.policy.image_size,
+                state=policy_state_mode(self.policy),
             )
         return self._envs[key]
 

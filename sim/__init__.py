@@ -6,12 +6,14 @@ evaluate in, without downloading a dataset. Nothing here imports the rest of the
 
 from sim.env import SimEnv, make_env
 from sim.errors import SimError
-from sim.observation import CAMERAS, STATE_NAMES, Observation
+from sim.observation import CAMERAS, OBJECT_STATE_NAMES, STATE_MODES, STATE_NAMES, Observation
 from sim.render import RenderSettings
 from sim.tasks import TASKS, TaskSpec, get_task
 
 __all__ = [
     "CAMERAS",
+    "OBJECT_STATE_NAMES",
+    "STATE_MODES",
     "STATE_NAMES",
     "TASKS",
     "Observation",

@@ -130,6 +130,22 @@ def record_command(
             "never start where a demo did."
         ),
     ] = None,
+    state: Annotated[
+        str,
+        typer.Option(
+            help="What the demos observe besides the cameras: robot (eef pose, gripper, "
+            "joints) or robot+objects (also the task objects' poses, written as obs/object; "
+            "hdf5 only)."
+        ),
+    ] = "robot",
+    work_dir: Annotated[
+        Path | None,
+        typer.Option(
+            help="Record in WORK_DIR/<out name>-<hash of the settings>/ and move the finished "
+            "recording to --out: a killed run continues there even when --out was deleted "
+            "(as DVC deletes a stage's outputs before it reruns the stage)."
+        ),
+    ] = None,
 ) -> None:
     """Record successful scripted-expert demos, one file (or bag folder) per demo.
 
@@ -137,13 +153,26 @@ def record_command(
     """
     from sim.recording import RecordConfig, record_demos
     from sim.task_env import is_libero_task
+    from sim.work_dir import publish, work_folder
     from sim.writers import WriterOptions
+
+    target = out
+    if work_dir is not None:
+        settings = {
+            "tasks": tasks, "demos_per_task": demos_per_task, "format": fmt, "seed": seed,
+            "cameras": cameras, "image_size": image_size, "image_encoding": image_encoding,
+            "camera_stride": camera_stride, "rosbag2_storage": rosbag2_storage,
+            "render": render, "first_state": first_state, "state": state,
+        }
+        out = work_folder(work_dir, target, settings)
 
     parts = [part.strip() for part in tasks.split(",") if part.strip()]
     libero = [is_libero_task(part) for part in parts]
     if parts and all(libero):
         if fmt != "hdf5":
             _fail(SimError(f"LIBERO tasks record as LIBERO's HDF5 layout only, not --format {fmt}"))
+        if state != "robot":
+            _fail(SimError("LIBERO tasks record the robot state only (--state robot)"))
         if first_state is None:
             first_state = max(INIT_STATES_PER_TASK - demos_per_task, 0)
         libero_record_command(
@@ -155,6 +184,9 @@ def record_command(
             image_size=image_size,
             render=render,
         )
+        if work_dir is not None:
+            publish(out, target)
+            typer.echo(f"moved the recording to {target}")
         return
     try:
         if any(libero):
@@ -176,11 +208,14 @@ def record_command(
                 camera_stride=camera_stride,
                 rosbag2_storage=rosbag2_storage,  # type: ignore[arg-type]
             ),
+            state=state,
         )
         index = record_demos(config)
+        if work_dir is not None:
+            publish(out, target)
     except SimError as error:
         _fail(error)
-    typer.echo(f"recorded {len(index['demos'])} demos into {out}")
+    typer.echo(f"recorded {len(index['demos'])} demos into {target}")
 
 
 @app.command("libero-record")

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from sim.errors import SimError
-from sim.observation import CAMERAS, Observation, from_robosuite
+from sim.observation import CAMERAS, STATE_MODES, Observation, from_robosuite, object_state
 from sim.render import RenderMode, RenderSettings, apply_render_settings, make_context_current
 from sim.tasks import TaskSpec, get_task
 
@@ -51,11 +51,13 @@ class SimEnv:
         image_size: int,
         seed: int,
         render: RenderSettings,
+        state: str = "robot",
     ) -> None:
         self.task = task
         self.cameras = cameras
         self.image_size = image_size
         self.seed = seed
+        self.state_mode = state
         robosuite = _import_robosuite()
         controller = robosuite.load_controller_config(default_controller="OSC_POSE")
         with _seeded_global_numpy(seed):
@@ -180,7 +182,8 @@ class SimEnv:
     def _observe(self, raw: dict[str, np.ndarray]) -> Observation:
         self._last_raw = raw
         drawn = self.cameras if self._cameras_drawn else ()
-        return from_robosuite(raw, drawn, time=self.steps / CONTROL_FREQ)
+        objects = object_state(raw, self.task.objects) if self.state_mode != "robot" else None
+        return from_robosuite(raw, drawn, time=self.steps / CONTROL_FREQ, objects=objects)
 
     def __enter__(self) -> SimEnv:
         return self
@@ -195,16 +198,27 @@ def make_env(
     image_size: int = 84,
     seed: int = 0,
     render: RenderMode | RenderSettings = "cheap",
+    state: str = "robot",
 ) -> SimEnv:
     """Build the environment for `task`.
 
     cameras: canonical names from `sim.CAMERAS` (empty for state-only, the fastest).
     image_size: square image side in pixels (64-128 keeps CPU rendering affordable).
     render: "cheap" (no shadows, reflections or anti-aliasing; the default) or "default".
+    state: "robot" (`Observation.state` is the robot's, `STATE_NAMES`) or "robot+objects"
+    (followed by the object state, `OBJECT_STATE_NAMES`).
     """
     spec = get_task(task) if isinstance(task, str) else task
     settings = checked_settings(cameras, image_size, render)
-    return SimEnv(spec, tuple(cameras), image_size, seed, settings)
+    checked_state_mode(state)
+    return SimEnv(spec, tuple(cameras), image_size, seed, settings, state)
+
+
+def checked_state_mode(state: str) -> str:
+    """`state` if it is one of `STATE_MODES`, else a one-line error."""
+    if state not in STATE_MODES:
+        raise SimError(f"unknown state mode {state!r}; known: {', '.join(STATE_MODES)}")
+    return state
 
 
 def checked_settings(

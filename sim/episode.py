@@ -16,7 +16,8 @@ class RecordedEpisode:
     eef_pos (T, 3) m, eef_quat (T, 4) xyzw, gripper_qpos (T, 2) m, joints (T, 7) rad,
     gripper (T,) opening in [0, 1]; actions (T, 7) OSC_POSE deltas; rewards (T,), dones (T,)
     (1 on the last step); states (T, S) flattened MuJoCo states; phases: the expert's phase
-    label per step (ground truth for segmentation tests, stored in a sidecar file only).
+    label per step (ground truth for segmentation tests, stored in a sidecar file only);
+    objects (T, 20) the object state (`OBJECT_STATE_NAMES`) when it was observed, else None.
     """
 
     task: str
@@ -37,6 +38,7 @@ class RecordedEpisode:
     phases: tuple[str, ...]
     model_xml: str = ""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
+    objects: np.ndarray | None = None
 
     @property
     def length(self) -> int:

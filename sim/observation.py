@@ -33,6 +33,23 @@ STATE_NAMES: tuple[str, ...] = (
     *(f"joint.{i}" for i in range(7)),
 )
 
+# The object state (`--state robot+objects`): world position, orientation (xyzw) and position
+# relative to the end effector (object minus eef, world frame) of the task's first two objects
+# in `TaskSpec.objects` order; zeros where a task has fewer objects or an object has no
+# orientation (the door handle). A fixed width keeps every task of a stream in one shards
+# layout; the privileged poses are what the scripted experts read. The relative position is
+# redundant but is what a reach is proportional to, as in robosuite's own object-state.
+OBJECT_SLOTS = 2
+OBJECT_PARTS = (
+    "pos.x", "pos.y", "pos.z", "quat.x", "quat.y", "quat.z", "quat.w", "rel.x", "rel.y", "rel.z"
+)
+OBJECT_STATE_NAMES: tuple[str, ...] = tuple(
+    f"object{slot}.{part}" for slot in range(OBJECT_SLOTS) for part in OBJECT_PARTS
+)
+# Which observation a policy gets besides its cameras: the robot's own state, or that and the
+# object state.
+STATE_MODES = ("robot", "robot+objects")
+
 
 def gripper_opening(finger_qpos: np.ndarray) -> float:
     """Opening in [0, 1] (1 = fully open) from the two finger joint positions (m).
@@ -58,17 +75,51 @@ class Observation:
     joints: np.ndarray
     gripper: float
     time: float
+    objects: np.ndarray | None = None  # (20,) laid out as `OBJECT_STATE_NAMES`, if observed
 
     @property
     def state(self) -> np.ndarray:
-        """float32 (15,) laid out as `STATE_NAMES`."""
-        return np.concatenate(
-            [self.eef_pos, self.eef_quat, [self.gripper], self.joints]
-        ).astype(np.float32)
+        """float32 (15,) laid out as `STATE_NAMES`, then the object state (20,) if observed."""
+        parts = [self.eef_pos, self.eef_quat, [self.gripper], self.joints]
+        if self.objects is not None:
+            parts.append(self.objects)
+        return np.concatenate(parts).astype(np.float32)
+
+
+def state_mode_of(names: tuple[str, ...]) -> str:
+    """The state mode whose `Observation.state` has the layout `names` (a policy's inputs).
+
+    Empty names (checkpoints older than them) are the robot state. A layout with object columns
+    other than `OBJECT_STATE_NAMES` (a robomimic file's `obs/object`) has no simulator here.
+    """
+    extra = names[len(STATE_NAMES) :]
+    if not extra:
+        return "robot"
+    if extra == OBJECT_STATE_NAMES:
+        return "robot+objects"
+    raise ValueError(
+        f"the policy's state has columns the simulator does not observe ({extra[0]}, ...)"
+    )
+
+
+def object_state(raw: dict[str, np.ndarray], objects: tuple[str, ...]) -> np.ndarray:
+    """float64 (20,) laid out as `OBJECT_STATE_NAMES` from robosuite's `<name>_pos/_quat`."""
+    width = len(OBJECT_PARTS)
+    state = np.zeros(len(OBJECT_STATE_NAMES), dtype=np.float64)
+    for slot, name in enumerate(objects[:OBJECT_SLOTS]):
+        start = width * slot
+        state[start : start + 3] = raw[f"{name}_pos"]
+        if f"{name}_quat" in raw:
+            state[start + 3 : start + 7] = raw[f"{name}_quat"]
+        state[start + 7 : start + 10] = state[start : start + 3] - raw["robot0_eef_pos"]
+    return state
 
 
 def from_robosuite(
-    raw: dict[str, np.ndarray], cameras: tuple[str, ...], time: float
+    raw: dict[str, np.ndarray],
+    cameras: tuple[str, ...],
+    time: float,
+    objects: np.ndarray | None = None,
 ) -> Observation:
     """Convert a robosuite observation dict, flipping OpenGL images to top-row-first."""
     images = {cam: np.ascontiguousarray(raw[f"{CAMERAS[cam]}_image"][::-1]) for cam in cameras}
@@ -82,4 +133,5 @@ def from_robosuite(
         joints=np.asarray(joints, dtype=np.float64),
         gripper=gripper_opening(qpos),
         time=time,
+        objects=objects,
     )

@@ -63,6 +63,7 @@ def record_episode(
         states=np.stack(states),
         phases=tuple(phases),
         model_xml=env.model_xml(),
+        objects=np.stack([f.objects for f in frames]) if env.state_mode != "robot" else None,
         env_kwargs={
             "robots": "Panda",
             "controller": "OSC_POSE",

@@ -23,7 +23,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from sim.env import make_env
+from sim.env import checked_state_mode, make_env
 from sim.episode import RecordedEpisode
 from sim.errors import SimError
 from sim.expert_eval import episode_seed
@@ -50,12 +50,19 @@ class RecordConfig:
     render: RenderMode = "cheap"
     writer: WriterOptions = field(default_factory=WriterOptions)
     max_attempts_per_demo: int = 10
+    state: str = "robot"
 
     def __post_init__(self) -> None:
         for task in self.tasks:
             get_task(task)
         if self.fmt not in FORMATS:
             raise SimError(f"unknown format {self.fmt!r}; known: {', '.join(FORMATS)}")
+        checked_state_mode(self.state)
+        if self.state != "robot" and self.fmt != "hdf5":
+            raise SimError(
+                f"--state {self.state} is written to hdf5 only (obs/object, robomimic's key); "
+                f"got --format {self.fmt}"
+            )
         if self.demos_per_task < 1:
             raise SimError(f"--demos-per-task must be >= 1, got {self.demos_per_task}")
 
@@ -68,6 +75,8 @@ class RecordConfig:
             "image_size": self.image_size,
             "render": self.render,
             "writer": asdict(self.writer),
+            # Only when it is not the default, so folders recorded before it existed resume.
+            **({"state": self.state} if self.state != "robot" else {}),
         }
 
 
@@ -132,7 +141,9 @@ def record_demos(
             task = get_task(task_id)
             folder = config.out / task.id
             folder.mkdir(exist_ok=True)
-            env = make_env(task, config.cameras, config.image_size, config.seed, config.render)
+            env = make_env(
+                task, config.cameras, config.image_size, config.seed, config.render, config.state
+            )
             attempt = -1
             try:
                 for demo_index in range(config.demos_per_task):

@@ -40,14 +40,20 @@ def make_task_env(
     image_size: int = 84,
     seed: int = 0,
     render: RenderMode | RenderSettings = "cheap",
+    state: str = "robot",
 ) -> SimEnv:
-    """`make_env` for robosuite tasks, `make_libero_env` for LIBERO ones (same arguments)."""
+    """`make_env` for robosuite tasks, `make_libero_env` for LIBERO ones (same arguments).
+
+    state: "robot" or "robot+objects" (robosuite tasks only: LIBERO has no object state here).
+    """
     spec = resolve_task(task) if isinstance(task, str) else task
     if spec.id in LIBERO_TASKS:
+        if state != "robot":
+            raise SimError(f"{spec.id}: LIBERO environments observe the robot state only")
         from sim.libero.env import make_libero_env
 
         return make_libero_env(spec.id, cameras, image_size, seed, render)
-    return make_env(spec, cameras, image_size, seed, render)
+    return make_env(spec, cameras, image_size, seed, render, state)
 
 
 def make_task_expert(task: str) -> Expert:

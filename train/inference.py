@@ -50,6 +50,9 @@ class LoadedPolicy:
         self.cameras: tuple[str, ...] = policy.spec.cameras
         self.image_size: int = policy.spec.image_size
         self.chunk: int = policy.spec.chunk
+        # The shards' `observation.state` names: an evaluator observes the same (empty for
+        # checkpoints older than the names, which all read the robot state).
+        self.state_names: tuple[str, ...] = policy.spec.state_names
         self._rng = np.random.default_rng(0)
 
     def reset(self, seed: int = 0) -> None:

@@ -414,6 +414,7 @@ def train(request: TrainRequest) -> RunDir:
                 _image_size(config, episodes, cameras),
                 len(index.state_names),
                 index.action_dim,
+                index.state_names,
             )
             torch.manual_seed(config.seed)
             state = RunState(SCEPolicy(spec).to(context.device), Registry(), Registry())

@@ -7,6 +7,7 @@ into a one-line `BadInputError` naming the file and, once a demo is being read, 
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -106,6 +107,30 @@ def _check_unit(quat: np.ndarray, source: Source) -> None:
         )
 
 
+OBJECT = "obs/object"
+
+
+def _objects(group: h5py.Group) -> tuple[np.ndarray | None, tuple[str, ...]]:
+    """robomimic's object observation `obs/object` (T, K) and its column names, if present.
+
+    Files written by `sce-sim record --state robot+objects` name the columns (attr `names`,
+    JSON); other robomimic files get `object.<i>`.
+    """
+    dataset = group.get(OBJECT)
+    if not isinstance(dataset, h5py.Dataset):
+        return None, ()
+    values = np.asarray(dataset[()])
+    if values.ndim != 2:
+        raise ValueError(f"{OBJECT} must be (T, K), got shape {values.shape}")
+    names_attr = dataset.attrs.get("names")
+    if names_attr is None:
+        return values, tuple(f"object.{i}" for i in range(values.shape[1]))
+    names = json.loads(names_attr)
+    if not isinstance(names, list) or len(names) != values.shape[1]:
+        raise ValueError(f"{OBJECT} attr names does not name its {values.shape[1]} columns")
+    return values, tuple(str(n) for n in names)
+
+
 def read_demo(
     group: h5py.Group, source: Source, info: FileInfo, data_range: tuple[float, float] | None
 ) -> Demo:
@@ -130,6 +155,9 @@ def read_demo(
             actions = actions[:, None]  # one scalar action per step is (T, 1)
         joints_field = find_field(group, layout.joints)
         joints = read_field(group, joints_field).astype(np.float32) if joints_field else None
+        objects, object_names = _objects(group)
+        if objects is not None:
+            objects = objects.astype(np.float32)
     _check_unit(eef_quat, source)
     frames = int(eef_pos.shape[0])
     demo = Demo(
@@ -146,6 +174,8 @@ def read_demo(
         source=source,
         # One clock per demo: nothing is resampled, every frame is kept.
         sync=SyncReport(kept=frames, warnings=() if info.instruction else (NO_INSTRUCTION,)),
+        objects=objects,
+        object_names=object_names,
     )
     return validate(demo)
 

@@ -62,6 +62,8 @@ class LiberoEnv(SimEnv):
         self.cameras = cameras
         self.image_size = image_size
         self.seed = seed
+        # LIBERO's scenes have no fixed object slots, so its policies see the robot state only.
+        self.state_mode = "robot"
         import_libero()
         from libero.libero.envs import OffScreenRenderEnv
 

@@ -9,6 +9,7 @@ import h5py
 import numpy as np
 
 from sim.episode import RecordedEpisode
+from sim.observation import OBJECT_STATE_NAMES
 from sim.writers.atomic import atomic_output
 from sim.writers.options import WriterOptions
 from sim.writers.validate import check_episode
@@ -80,7 +81,8 @@ def write_demo_group(data: h5py.Group, key: str, episode: RecordedEpisode) -> h5
 
     Datasets: actions, states, rewards, dones; obs/{<camera>_rgb (bottom row first, as LIBERO
     stores them), ee_pos, ee_ori (axis-angle), ee_states, gripper_states, joint_states}. Attrs:
-    num_samples, model_file, init_state. `rewards` and `dones` keep the episode's dtypes.
+    num_samples, model_file, init_state. `rewards` and `dones` keep the episode's dtypes. An
+    episode recorded with the object state also gets obs/object (attr `names`, JSON).
     """
     length = episode.length
     axis_angle = quat_to_axis_angle(episode.eef_quat)
@@ -113,4 +115,8 @@ def write_demo_group(data: h5py.Group, key: str, episode: RecordedEpisode) -> h5
         "gripper_states", data=np.asarray(episode.gripper_qpos, dtype=np.float64)
     )
     obs.create_dataset("joint_states", data=np.asarray(episode.joints, dtype=np.float64))
+    if episode.objects is not None:
+        # robomimic's key for the object observation; the names say what each column is.
+        objects = obs.create_dataset("object", data=np.asarray(episode.objects, np.float64))
+        objects.attrs["names"] = json.dumps(list(OBJECT_STATE_NAMES))
     return demo

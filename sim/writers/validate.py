@@ -6,6 +6,7 @@ import numpy as np
 
 from sim.episode import RecordedEpisode
 from sim.errors import SimError
+from sim.observation import OBJECT_STATE_NAMES
 
 # Per-step trailing shape of each array field; None stands for "any size" (the state length).
 _SHAPES: dict[str, tuple[int | None, ...]] = {
@@ -41,6 +42,13 @@ def check_episode(episode: RecordedEpisode) -> None:
             want_text = ", ".join(["T", *("S" if d is None else str(d) for d in tail)])
             raise SimError(
                 f"episode {name} has shape {array.shape}, expected ({want_text}) with T={length}"
+            )
+    if episode.objects is not None:
+        objects = np.asarray(episode.objects)
+        if objects.shape != (length, len(OBJECT_STATE_NAMES)):
+            raise SimError(
+                f"episode objects has shape {objects.shape}, "
+                f"expected (T, {len(OBJECT_STATE_NAMES)}) with T={length}"
             )
     for camera, frames in episode.images.items():
         if frames.dtype != np.uint8 or frames.ndim != 4 or frames.shape[-1] != 3:

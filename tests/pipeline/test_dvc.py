@@ -71,3 +71,15 @@ def test_second_repro_does_nothing_and_a_parameter_reruns_only_its_stages(projec
     changed = _dvc(project, "repro").stdout
     ran = {line.split("'")[1] for line in changed.splitlines() if line.startswith("Running stage")}
     assert ran == {"evaluate@er-s0", "evaluate@sce-s0", "report"}
+
+
+@pytest.mark.parametrize("profile", ["params.yaml", "params-full.yaml", "params-libero.yaml"])
+def test_every_profile_gives_every_parameter_the_pipeline_reads(
+    profile: str, tmp_path: Path
+) -> None:
+    """`cp <profile> params.yaml && dvc repro` must resolve: DVC names a missing key."""
+    shutil.copy(REPO / "dvc.yaml", tmp_path / "dvc.yaml")
+    shutil.copy(REPO / profile, tmp_path / "params.yaml")
+    _dvc(tmp_path, "init", "-q", "--no-scm")
+    stages = _dvc(tmp_path, "stage", "list").stdout
+    assert "record" in stages and "annotate" in stages and "report" in stages

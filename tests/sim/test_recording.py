@@ -193,5 +193,6 @@ def test_help_explains_every_flag() -> None:
         "--rosbag2-storage",
         "--render",
         "--first-state",
+        "--state",
     ):
         assert flag in result.output

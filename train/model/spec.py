@@ -29,6 +29,9 @@ class PolicySpec:
     # Experts per growth step (a checkpoint's parameter lists have exactly these chunks).
     skill_chunks: tuple[int, ...] = ()  # execution experts / skill-head outputs (DETE)
     task_chunks: tuple[int, ...] = ()  # task experts (Task-MoE)
+    # What each state input is (the shards' layout), so that an evaluator builds an
+    # environment observing the same; empty in checkpoints written before it was kept.
+    state_names: tuple[str, ...] = ()
 
     @property
     def skills(self) -> int:
@@ -46,6 +49,7 @@ class PolicySpec:
         image_size: int,
         state_dim: int,
         action_dim: int,
+        state_names: tuple[str, ...] = (),
     ) -> PolicySpec:
         adapter: AdapterKind = "none"
         if config.uses_dete:
@@ -62,6 +66,7 @@ class PolicySpec:
             adapter=adapter,
             execution=config.method != "sce-no-eeb",
             transition=config.method != "sce-no-teb",
+            state_names=state_names,
         )
 
     def to_json(self) -> dict[str, Any]:
@@ -69,6 +74,7 @@ class PolicySpec:
         data["cameras"] = list(self.cameras)
         data["skill_chunks"] = list(self.skill_chunks)
         data["task_chunks"] = list(self.task_chunks)
+        data["state_names"] = list(self.state_names)
         model = data["model"]
         model["language_path"] = str(model["language_path"]) if model["language_path"] else None
         return data
@@ -85,6 +91,7 @@ class PolicySpec:
             "cameras": tuple(data["cameras"]),
             "skill_chunks": tuple(int(n) for n in data["skill_chunks"]),
             "task_chunks": tuple(int(n) for n in data["task_chunks"]),
+            "state_names": tuple(str(n) for n in data.get("state_names", ())),
             "model": ModelConfig(**model),
         }
         return cls(**fields)

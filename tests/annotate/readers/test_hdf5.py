@@ -296,6 +296,9 @@ def test_robomimic_layout(tmp_path: Path) -> None:
         np.testing.assert_array_equal(demo.actions, stored["actions"].astype(np.float32))
         assert demo.images.keys() == {"agentview", "robot0_eye_in_hand"}  # not the depth map
         np.testing.assert_array_equal(demo.images["agentview"], stored["agentview_image"][:, ::-1])
+        # robomimic's object observation, unnamed in its files
+        np.testing.assert_allclose(demo.objects, stored["object"], atol=1e-6)
+        assert demo.object_names == tuple(f"object.{i}" for i in range(14))
     inspection = READER.inspect(path, OPTIONS)
     assert inspection.episodes == 4 and inspection.missing == ()
     assert "no language instruction" in inspection.notes
@@ -574,3 +577,33 @@ def test_annotate_does_not_import_sim_or_train() -> None:
         "assert not bad, bad"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def _object_names(names: object) -> Edit:
+    def edit(file: h5py.File) -> None:
+        file["data/demo_2/obs/object"].attrs["names"] = json.dumps(names)
+
+    return edit
+
+
+@pytest.mark.parametrize(
+    ("edit", "reason"),
+    [
+        (_object_names(["a", "b"]), "obs/object attr names does not name its 14 columns"),
+        (
+            lambda f: replace_dataset(f, "data/demo_2/obs/object", np.full((5, 14), np.nan)),
+            "objects has 5 rows",
+        ),
+        (_set_value("data/demo_2/obs/object", (3, 2), np.nan), "objects holds NaN"),
+        (
+            lambda f: replace_dataset(f, "data/demo_2/obs/object", np.zeros(15)),
+            "obs/object must be (T, K)",
+        ),
+    ],
+    ids=["names", "rows", "nan", "one-dimensional"],
+)
+def test_a_bad_object_observation_names_the_demo(edit: Edit, reason: str, tmp_path: Path) -> None:
+    source = tmp_path / "robomimic.hdf5"
+    write_robomimic(source)
+    path = edited(source, tmp_path / "damaged.hdf5", edit)
+    assert reason in assert_bad(path, episode="demo_2")
