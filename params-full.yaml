@@ -1,13 +1,14 @@
 # The full profile: the whole sim/ task stream, one task per stage, every method (three seeds
 # for the main table's, one for the ablations and multitask): 16 runs.
 # Model and training budget are the ones measured to learn lift (85-90 %) and pick-place-can
-# (60 %) in the 3-task runs (docs/RESULTS.md). Measured on 2 cores for er-s0: record 28 min
-# (225 demos), annotate 8 s, training 39.5 min (~4.3 min per stage), evaluation 53 min (every
-# step drawn, cores shared with the test suite; the evaluator now draws one step in 8): ~1-1.5 h
-# per run. er-s0's diagonal of R is >= 50 % for only 3 of the 9 tasks (stack and the nut
-# assemblies 0 %), below the size this profile must reach before its other runs are worth it.
-# Single-task probes on pick-place-milk (docs/RESULTS.md) stayed at 30-45 % with 48 demos,
-# 6000 steps, a 1.12 M-parameter model or 84 px, so this stays the cheapest measured size.
+# (60 %) in the 3-task runs (docs/RESULTS.md). The policy observes the two cameras, the robot
+# state and the object state (`state: robot+objects`): with images and the robot state alone
+# er-s0's diagonal of R was >= 50 % for 3 of 9 tasks, and more demos, steps, parameters or
+# 84 px did not lift a pick-place task out of 30-45 %; the object state with its position
+# relative to the end effector raised pick-place-milk alone from 30 to 65 % and er-s0's
+# diagonal to >= 50 % on 5 of 9 tasks. Measured on 2 cores for er-s0: record ~22 min (225
+# demos), annotate ~10 s, training 35 min (~3.9 min per stage), evaluation 18 min: ~55 min
+# per run, ~14 h for the 16.
 # Run it run by run, seed 0 of the main table first (docs/RESULTS.md, "The full profile"):
 #   cp params-full.yaml params.yaml
 #   for run in er-s0 sce-s0 sequential-s0 task-moe-s0 ...; do dvc repro evaluate@$run; done
@@ -23,9 +24,11 @@ record:
   cameras: agentview,eye_in_hand
   format: hdf5
   seed: 0
+  state: robot+objects  # the policy also observes the objects' poses (docs/RESULTS.md)
 
 annotate:
   workers: 2
+  state: robot+objects  # observation.state = robot state, then the recorded object poses
 
 train:
   threads: 2
