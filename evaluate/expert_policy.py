@@ -14,7 +14,7 @@ import numpy as np
 from evaluate.errors import EvaluateError
 from sim.env import SimEnv
 from sim.experts import Expert
-from sim.observation import Observation
+from sim.observation import STATE_NAMES, Observation
 from sim.task_env import make_task_expert
 
 
@@ -23,6 +23,7 @@ class ExpertPolicy:
     action per chunk)."""
 
     chunk = 1
+    state_names = STATE_NAMES  # the experts read privileged poses from the env, not the state
 
     def __init__(
         self, cameras: tuple[str, ...] = ("agentview", "eye_in_hand"), image_size: int = 84

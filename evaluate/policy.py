@@ -27,12 +27,15 @@ class ChunkPolicy(Protocol):
     """A policy that predicts H-step action chunks (the trainer's inference API).
 
     cameras: canonical camera names the policy reads; image_size: their square side (px);
-    chunk: H, the number of actions one `act` returns.
+    chunk: H, the number of actions one `act` returns; state_names: the layout of the
+    `Observation.state` it reads (`sim.STATE_NAMES`, optionally followed by
+    `sim.OBJECT_STATE_NAMES`), so that its environments observe the same.
     """
 
     cameras: tuple[str, ...]
     image_size: int
     chunk: int
+    state_names: tuple[str, ...]
 
     def reset(self) -> None:
         """Forget any per-episode state (called before every episode; a policy whose `reset`

@@ -80,10 +80,9 @@ def _save_states(path: Path, states: np.ndarray, positions: np.ndarray, success:
 
 
 def policy_state_mode(policy: ChunkPolicy) -> str:
-    """The environment state mode `policy` was trained on (`state_names` is optional: a policy
-    without it, a scripted expert or a test policy, reads the robot state)."""
+    """The environment state mode `policy` was trained on."""
     try:
-        return state_mode_of(tuple(getattr(policy, "state_names", ())))
+        return state_mode_of(tuple(policy.state_names))
     except ValueError as error:
         raise EvaluateError(str(error)) from error
 

@@ -25,6 +25,16 @@ def _fail(error: Exception) -> None:
     raise typer.Exit(1)
 
 
+def _publish(work: Path, out: Path) -> None:
+    """Move a finished recording from its work folder to `out`, or fail in one line."""
+    from sim.work_dir import publish
+
+    try:
+        publish(work, out)
+    except SimError as error:
+        _fail(error)
+
+
 RenderOption = Annotated[
     str, typer.Option(help="Render settings: cheap (no shadows/reflections/AA) or default.")
 ]
@@ -153,7 +163,7 @@ def record_command(
     """
     from sim.recording import RecordConfig, record_demos
     from sim.task_env import is_libero_task
-    from sim.work_dir import publish, work_folder
+    from sim.work_dir import work_folder
     from sim.writers import WriterOptions
 
     target = out
@@ -185,7 +195,7 @@ def record_command(
             render=render,
         )
         if work_dir is not None:
-            publish(out, target)
+            _publish(out, target)
             typer.echo(f"moved the recording to {target}")
         return
     try:
@@ -211,10 +221,10 @@ def record_command(
             state=state,
         )
         index = record_demos(config)
-        if work_dir is not None:
-            publish(out, target)
     except SimError as error:
         _fail(error)
+    if work_dir is not None:
+        _publish(out, target)
     typer.echo(f"recorded {len(index['demos'])} demos into {target}")
 
 

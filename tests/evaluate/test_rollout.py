@@ -17,7 +17,7 @@ from evaluate.rollout import run_episode
 from evaluate.seeds import eval_seed
 from sim import make_env
 from sim.env import CONTROL_FREQ, SimEnv
-from sim.observation import Observation
+from sim.observation import STATE_NAMES, Observation
 from tests.evaluate.helpers import CAMERAS, IMAGE_SIZE, SMALL_EXPERT, small_expert
 
 
@@ -48,6 +48,7 @@ class ReplayPolicy:
 
     cameras = CAMERAS
     image_size = IMAGE_SIZE
+    state_names = STATE_NAMES
 
     def __init__(self, actions: np.ndarray, chunk: int) -> None:
         self.actions = actions
