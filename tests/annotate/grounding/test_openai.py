@@ -89,6 +89,7 @@ class Handler(BaseHTTPRequestHandler):
         body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
         script = self.server.script
         action = script.take(self.path, self.headers.get("Authorization"), body)
+        released = False
         try:
             answer = json.dumps(_answer_for(body))
             if action == "timeout":
@@ -110,13 +111,19 @@ class Handler(BaseHTTPRequestHandler):
                 self._reply(f"<think>gripper closes; {{not json}}</think>\n{answer}")
             elif action == "slow":
                 time.sleep(0.15)
+                # Leave the count before replying: the client frees its slot when the reply
+                # arrives, and a loaded machine may run its next request before this thread
+                # gets back from writing (seen: 4 in flight under a limit of 3).
+                script.done()
+                released = True
                 self._reply(answer)
             elif action.startswith("json:"):
                 self._reply(action[5:])
             else:
                 self._reply(answer)
         finally:
-            script.done()
+            if not released:
+                script.done()
 
 
 class ScriptedServer(ThreadingHTTPServer):
