@@ -20,9 +20,9 @@ stages:
 
   # One train and one evaluate stage per entry of `runs` (params.yaml): train@<name>,
   # evaluate@<name>, the run folder data/runs/<name>. DVC deletes a stage's outputs before it
-  # reruns it; a recording or a run in progress lives in data/work/ (named by its inputs), so a
-  # killed `dvc repro` continues it (from the demos recorded, from the last checkpoint) instead
-  # of starting it again.
+  # reruns it; a recording, a run or an evaluation in progress lives in data/work/, so a killed
+  # `dvc repro` continues it (from the demos recorded, the last checkpoint, the episodes run)
+  # instead of starting it again.
   train:
     foreach: ${runs}
     do:
@@ -45,7 +45,7 @@ stages:
     do:
       cmd: >-
         sce-eval data/runs/${key} --episodes ${evaluate.episodes}
-        --workers ${evaluate.workers}
+        --workers ${evaluate.workers} --work-dir data/work
       deps:
         - data/runs/${key}/checkpoints
         - data/runs/${key}/stages.json

@@ -15,6 +15,7 @@ from evaluate.policy import DEFAULT_LOADER
 from evaluate.report import report
 from evaluate.run_dir import load_run
 from evaluate.stage_eval import EvalSettings, evaluate_run
+from evaluate.work_dir import publish, work_folder
 from sim.errors import SimError
 
 eval_app = typer.Typer(
@@ -83,6 +84,14 @@ def evaluate_command(
         bool, typer.Option(help="Discard stored episodes and evaluate every stage from scratch.")
     ] = False,
     plots: Annotated[bool, typer.Option(help="Write PNG plots into RUN_DIR/plots/.")] = True,
+    work_dir: Annotated[
+        Path | None,
+        typer.Option(
+            help="Store the episodes in WORK_DIR/<run name>-eval-<key>/ while evaluating and move "
+            "them to RUN_DIR/eval when done, so a killed `dvc repro` (which deletes RUN_DIR/eval) "
+            "continues from the episodes already run."
+        ),
+    ] = None,
 ) -> None:
     """Evaluate RUN_DIR: every finished stage on every task seen so far, then the metrics."""
     settings = EvalSettings(
@@ -96,7 +105,15 @@ def evaluate_command(
         threads=threads or None,
     )
     try:
-        document = evaluate_run(run_dir, settings, restart=restart, progress=typer.echo)
+        store = None
+        if work_dir is not None:
+            load_run(run_dir)  # a wrong RUN_DIR fails before anything is moved
+            store = work_folder(work_dir, run_dir)
+        document = evaluate_run(
+            run_dir, settings, restart=restart, progress=typer.echo, store=store
+        )
+        if store is not None:
+            publish(store, run_dir)
         if drift or alpha:
             analyse_run(
                 load_run(run_dir),

@@ -5,7 +5,8 @@
                                        optionally "method", "seed"}
     RUN_DIR/config.yaml               the trainer's resolved config (`method`, `seed` read here)
     RUN_DIR/checkpoints/stage_XX.pt   one checkpoint per finished stage
-    RUN_DIR/eval/stage_XX/            what `evaluate_stage` writes (per-task JSON lines, summary)
+    RUN_DIR/eval/stage_XX/            what `evaluate_stage` writes (per-task JSON lines, summary);
+                                      `sce-eval --work-dir` writes it elsewhere and moves it here
     RUN_DIR/metrics.json              what `evaluate_run` writes
 """
 
@@ -23,6 +24,7 @@ from evaluate.errors import EvaluateError
 STAGES = "stages.json"
 CONFIG = "config.yaml"
 METRICS = "metrics.json"
+EVAL = "eval"
 
 
 @dataclass(frozen=True)
@@ -45,8 +47,13 @@ class RunInfo:
     def checkpoint(self, stage: int) -> Path:
         return self.path / "checkpoints" / f"stage_{stage:02d}.pt"
 
-    def eval_dir(self, stage: int) -> Path:
-        return self.path / "eval" / f"stage_{stage:02d}"
+    @property
+    def eval_root(self) -> Path:
+        return self.path / EVAL
+
+    def eval_dir(self, stage: int, root: Path | None = None) -> Path:
+        """Stage `stage`'s episodes under `root` (default: RUN_DIR/eval)."""
+        return (root or self.eval_root) / f"stage_{stage:02d}"
 
     @property
     def analysis_dir(self) -> Path:

@@ -3,6 +3,7 @@
 Layout written under RUN_DIR (see `evaluate.run_dir`):
 
     eval/stage_XX/settings.json        what decides an episode's result (exec steps, loader)
+    eval/stage_XX/checkpoint.sha256    the checkpoint the episodes were run with
     eval/stage_XX/<task>.jsonl         one line per finished episode, appended and fsynced
     eval/stage_XX/states/<task>/ep_NNNN.npz   sim states along each episode (--drift)
     eval/stage_XX/videos/<task>_ep_NNNN.mp4   the first episodes of each task (--video)
@@ -11,11 +12,14 @@ Layout written under RUN_DIR (see `evaluate.run_dir`):
 
 A killed evaluation resumes where it stopped: finished episodes are read back and only the
 missing ones run. Episode i of a task always starts from `eval_seed(task, i)`, so the result is
-the one an uninterrupted evaluation gives.
+the one an uninterrupted evaluation gives. Episodes stored for another checkpoint (the stage
+was trained again) are discarded, never mixed in. `store` puts the `eval/` tree elsewhere
+(`evaluate.work_dir`: a DVC output is deleted before its stage reruns).
 """
 
 from __future__ import annotations
 
+import hashlib
 import shutil
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -111,13 +115,49 @@ def _task_result(task: str, results: Sequence[EpisodeResult]) -> TaskResult:
     )
 
 
+CHECKPOINT_DIGEST = "checkpoint.sha256"
+
+
+def _clear(folder: Path) -> None:
+    """Forget a stage's stored episodes (and the settings they were run with)."""
+    for stale in [*folder.glob("*.jsonl"), folder / "summary.json", folder / "settings.json"]:
+        stale.unlink(missing_ok=True)
+    for stale_dir in (folder / "states", folder / "videos"):
+        shutil.rmtree(stale_dir, ignore_errors=True)
+
+
+def checkpoint_digest(path: Path) -> str | None:
+    """sha256 of a checkpoint file (None when there is none, e.g. a scripted-expert run)."""
+    if not path.is_file():
+        return None
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _check_checkpoint(
+    folder: Path, digest: str | None, stage: int, progress: Progress | None
+) -> None:
+    """Episodes of an older checkpoint of this stage are not this checkpoint's: drop them."""
+    path = folder / CHECKPOINT_DIGEST
+    stored = path.read_text(encoding="utf-8").strip() if path.is_file() else None
+    if stored is not None and stored != (digest or ""):
+        _clear(folder)
+        if progress:
+            progress(f"stage {stage}: the checkpoint changed since its episodes were stored; "
+                     "evaluating it again")
+    if stored != (digest or ""):
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text((digest or "") + "\n", encoding="utf-8")
+        tmp.replace(path)
+
+
 def _check_settings(folder: Path, settings: EvalSettings, restart: bool) -> None:
     path = folder / "settings.json"
     if restart and folder.exists():
-        for stale in [*folder.glob("*.jsonl"), folder / "summary.json"]:
-            stale.unlink(missing_ok=True)
-        for stale_dir in (folder / "states", folder / "videos"):
-            shutil.rmtree(stale_dir, ignore_errors=True)
+        _clear(folder)
     elif path.exists():
         previous = read_json(path)
         if previous != settings.identity():
@@ -144,18 +184,22 @@ def evaluate_stage(
     restart: bool = False,
     policy: ChunkPolicy | None = None,
     progress: Progress | None = None,
+    store: Path | None = None,
 ) -> StageResult:
     """Evaluate stage `stage`'s checkpoint on every task seen up to it (resumable).
 
     policy: an already loaded policy of this stage, used instead of loading the checkpoint when
     the episodes run in this process (workers <= 1), e.g. by the trainer right after a stage.
+    store: the folder holding the stages' episodes instead of RUN_DIR/eval.
     """
     settings = settings or EvalSettings()
     run = load_run(run_dir)
     if not 0 <= stage < len(run.stages):
         raise EvaluateError(f"{run_dir}: no stage {stage} (the run has {len(run.stages)})")
-    folder = run.eval_dir(stage)
+    folder = run.eval_dir(stage, store)
     folder.mkdir(parents=True, exist_ok=True)
+    digest = checkpoint_digest(run.checkpoint(stage))
+    _check_checkpoint(folder, digest, stage, progress)
     _check_settings(folder, settings, restart)
     tasks = run.tasks_seen(stage)
     done = {task: _stored(folder, task) for task in tasks}
@@ -199,6 +243,7 @@ def evaluate_stage(
         {
             "stage": stage,
             "checkpoint": str(run.checkpoint(stage)),
+            "checkpoint_sha256": digest,
             "settings": settings.identity(),
             "episodes": settings.episodes,
             "tasks": {r.task: r.to_json() for r in stage_result.tasks},
@@ -258,11 +303,13 @@ def evaluate_run(
     *,
     restart: bool = False,
     progress: Progress | None = None,
+    store: Path | None = None,
 ) -> dict[str, Any]:
     """Evaluate every finished stage (resumable), then write RUN_DIR/metrics.json.
 
     Stages are evaluated in order up to the first one without a checkpoint; a run still
-    training gives the metrics of its prefix with "complete": false.
+    training gives the metrics of its prefix with "complete": false. store: see
+    `evaluate_stage`.
     """
     settings = settings or EvalSettings()
     run = load_run(run_dir)
@@ -271,7 +318,7 @@ def evaluate_run(
     if not consecutive:
         raise EvaluateError(f"{run_dir}: no checkpoint yet ({run.checkpoint(0)} is missing)")
     results = [
-        evaluate_stage(run_dir, stage, settings, restart=restart, progress=progress)
+        evaluate_stage(run_dir, stage, settings, restart=restart, progress=progress, store=store)
         for stage in consecutive
     ]
     document = metrics_document(run, results, settings)

@@ -8,12 +8,16 @@ The loaders are `module:callable`s the evaluation imports by name, in worker pro
   a fixed action bias of s * 0.3 on x and turns its features by a stage-dependent projection, so
   the drift and state-gap analyses have a known direction (more drift for later stages, none
   between a stage and itself). Its alpha (two "layers") drops while the gripper moves.
+- `kill_after_episodes`: SIGKILL an `sce-eval` subprocess partway through a stage.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+import signal
+import subprocess
+import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -116,3 +120,26 @@ def make_shards(root: Path, tasks: Sequence[str], demos: int) -> Path:
     result = CliRunner().invoke(app, ["run", str(demos_dir), "--out", str(shards)])
     assert result.exit_code == 0, result.output
     return shards
+
+
+def kill_after_episodes(
+    process: subprocess.Popen[bytes], stored: Callable[[], Path | None], episodes: int = 2
+) -> Path:
+    """SIGKILL an `sce-eval` process once the JSON-lines file `stored()` finds (None while
+    there is none) holds `episodes` finished episodes; returns that file."""
+    deadline = time.monotonic() + 90
+    found: Path | None = None
+    try:
+        while time.monotonic() < deadline and process.poll() is None:
+            found = stored()
+            if found is not None and found.exists() and len(
+                found.read_text().splitlines()
+            ) >= episodes:
+                break
+            time.sleep(0.05)
+        assert process.poll() is None, "evaluation finished before it could be killed"
+        process.send_signal(signal.SIGKILL)
+    finally:
+        process.wait(timeout=30)
+    assert found is not None
+    return found

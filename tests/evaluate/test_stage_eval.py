@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +23,7 @@ from evaluate.stage_eval import (
     evaluate_stage,
     metrics_document,
 )
-from tests.evaluate.helpers import SMALL_EXPERT, make_run
+from tests.evaluate.helpers import SMALL_EXPERT, kill_after_episodes, make_run
 
 REPO = Path(__file__).resolve().parents[2]
 SCE_EVAL = str(Path(sys.executable).with_name("sce-eval"))
@@ -51,17 +49,7 @@ def test_killed_evaluation_resumes_to_the_uninterrupted_result(tmp_path: Path) -
     env = dict(os.environ, PYTHONPATH=str(REPO))
     process = subprocess.Popen(args, cwd=REPO, env=env, stdout=subprocess.DEVNULL,
                                stderr=subprocess.PIPE)
-    stored = killed / "eval" / "stage_00" / "lift.jsonl"
-    deadline = time.monotonic() + 90
-    try:
-        while time.monotonic() < deadline and process.poll() is None:
-            if stored.exists() and len(stored.read_text().splitlines()) >= 2:
-                break
-            time.sleep(0.05)
-        assert process.poll() is None, "evaluation finished before it could be killed"
-        process.send_signal(signal.SIGKILL)
-    finally:
-        process.wait(timeout=30)
+    stored = kill_after_episodes(process, lambda: killed / "eval" / "stage_00" / "lift.jsonl")
     done_before = len(stored.read_text().splitlines())
     assert 2 <= done_before < episodes
     assert not (killed / "eval" / "stage_00" / "summary.json").exists()
@@ -110,6 +98,25 @@ def test_other_settings_need_a_restart(tmp_path: Path) -> None:
     evaluate_stage(run, 0, EvalSettings(episodes=1, exec_steps=1, loader=SMALL_EXPERT),
                    restart=True)
     assert json.loads((run / "eval" / "stage_00" / "settings.json").read_text())["exec_steps"] == 1
+
+
+def test_episodes_of_an_older_checkpoint_are_run_again(tmp_path: Path) -> None:
+    run = make_run(tmp_path / "run", [["lift"]])
+    settings = EvalSettings(episodes=2, loader=SMALL_EXPERT)
+    evaluate_stage(run, 0, settings)
+    folder = run / "eval" / "stage_00"
+    first = (folder / "checkpoint.sha256").read_text().strip()
+    messages: list[str] = []
+    evaluate_stage(run, 0, settings, progress=messages.append)
+    assert messages == []  # same checkpoint: every episode is reused
+    (run / "checkpoints" / "stage_00.pt").write_bytes(b"trained again")
+    evaluate_stage(run, 0, settings, progress=messages.append)
+    assert any("checkpoint changed" in m for m in messages)
+    assert "stage 0: 2 episodes to run over 1 task(s)" in messages
+    assert len((folder / "lift.jsonl").read_text().splitlines()) == 2  # not 4: old ones gone
+    second = (folder / "checkpoint.sha256").read_text().strip()
+    assert second != first
+    assert json.loads((folder / "summary.json").read_text())["checkpoint_sha256"] == second
 
 
 def test_a_run_still_training_gives_its_prefix_and_no_checkpoint_is_an_error(

@@ -54,6 +54,8 @@ def test_repro_produces_every_stage_output_and_metrics(project: Path) -> None:
         metrics = json.loads((run / "metrics.json").read_text())
         assert len(metrics["R"]) == 2
         assert list((run / "plots").glob("*.png"))
+    work = project / "data" / "work"
+    assert not work.exists() or list(work.iterdir()) == []  # every work folder was moved out
     table = (project / "data" / "report" / "results.md").read_text()
     assert "FWT" in table and "| er" in table and "| sce" in table
     shown = _dvc(project, "metrics", "show", "--json").stdout
