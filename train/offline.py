@@ -31,7 +31,9 @@ def offline_metrics(
     seed: int = 0,
 ) -> dict[str, Any]:
     """Per task: MSE of the sampled chunk vs the demo (env action units, real steps only), MSE
-    of the first action, and the skill head's accuracy (None without a skill head)."""
+    of the first action, the skill head's accuracy, and the chunk MSE with the true skill in
+    place of the head's prediction (the last two None without a skill head): their gap is what
+    the head's mistakes cost, apart from what the experts forgot."""
     policy.eval()
     device = next(policy.parameters()).device
     # A skill that only held-out demos show gets an index the head cannot predict: it counts
@@ -54,6 +56,7 @@ def offline_metrics(
         )
         rows = np.arange(0, len(samples), frame_stride)
         sq_err, first_err, counts, correct, labelled = 0.0, 0.0, 0.0, 0, 0
+        true_sq_err: float | None = None
         for start in range(0, len(rows), batch_size):
             chunk_rows = rows[start : start + batch_size]
             images = torch.from_numpy(samples.images(chunk_rows)).float().div_(255.0).to(device)
@@ -78,12 +81,21 @@ def offline_metrics(
                 truth = samples.skill[chunk_rows]
                 correct += int((predicted == truth).sum())
                 labelled += len(truth)
+                # A label the head cannot output keeps the head's choice.
+                known = (truth >= 0) & (truth < features.skill_probs.shape[-1])
+                given = torch.from_numpy(np.where(known, truth, predicted)).long().to(device)
+                told, _ = policy.sample(images, state, instructions, task_ids, noise, skill=given)
+                told_err = ((normalizer.unnormalize_action(told.cpu().numpy()) - true_env) ** 2)
+                true_sq_err = (true_sq_err or 0.0) + float((told_err.mean(-1) * mask).sum())
         out[task] = {
             "episodes": len(group),
             "samples": len(rows),
             "action_mse": sq_err / max(counts, 1.0),
             "first_action_mse": first_err / max(len(rows), 1),
             "skill_accuracy": correct / labelled if labelled else None,
+            "action_mse_true_skill": None
+            if true_sq_err is None
+            else true_sq_err / max(counts, 1.0),
         }
     policy.train()
     return out

@@ -46,6 +46,9 @@ def test_every_method_completes_and_writes_offline_metrics(
         assert values["action_mse"] > 0
         has_head = method.startswith("sce")
         assert (values["skill_accuracy"] is not None) == has_head
+        assert (values["action_mse_true_skill"] is not None) == has_head
+        if has_head:
+            assert values["action_mse_true_skill"] > 0
     assert yaml.safe_load(run.config.read_text())["method"] == method
     assert not run.last.exists()  # the in-stage checkpoint is gone once a stage is complete
     assert list(run.tensorboard.iterdir())

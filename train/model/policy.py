@@ -206,14 +206,24 @@ class SCEPolicy(nn.Module):
         task: torch.Tensor,
         noise: torch.Tensor,
         steps: int | None = None,
+        skill: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, Features]:
-        """Euler integration of the learned velocity from noise to an action chunk."""
+        """Euler integration of the learned velocity from noise to an action chunk.
+
+        skill: (B,) the true skill of each sample instead of the skill head's prediction (p
+        one-hot, the route that skill), for offline diagnostics; the head's p is still returned.
+        """
         steps = steps or self.spec.model.flow_steps
         z, e = self.condition(images, state, instructions)
         logits = self.skill_logits(z, e)
         probs = torch.softmax(logits, dim=-1) if logits is not None else None
+        predicted = probs
+        if skill is not None and probs is not None:
+            probs = F.one_hot(skill, probs.shape[-1]).to(probs.dtype)
         route: torch.Tensor | None
-        if self.spec.adapter == "task-moe":
+        if skill is not None and probs is not None and self.spec.adapter != "task-moe":
+            route = skill
+        elif self.spec.adapter == "task-moe":
             route = task
         elif probs is None:
             route = torch.zeros_like(task)
@@ -228,4 +238,4 @@ class SCEPolicy(nn.Module):
             t = torch.full((x.shape[0],), i / steps, device=x.device)
             v, hidden, alphas = self.velocity(z, e, x, t, probs, route)
             x = x + v / steps
-        return x, Features(z=z, hidden=hidden, alpha=alphas, skill_probs=probs)
+        return x, Features(z=z, hidden=hidden, alpha=alphas, skill_probs=predicted)

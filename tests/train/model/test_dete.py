@@ -205,6 +205,23 @@ def test_soft_routing_policy_samples_differ_from_hard_only_through_the_routing()
     assert features.skill_probs is not None and features.skill_probs.shape == (4, 3)
 
 
+def test_a_given_skill_replaces_the_heads_prediction_and_keeps_its_p() -> None:
+    policy = _policy("sce").eval()
+    images, state = torch.rand(4, 1, 3, 16, 16), torch.randn(4, 15)
+    task, noise = torch.zeros(4, dtype=torch.long), torch.randn(4, 4, 7)
+    skill = torch.tensor([2, 0, 1, 2])
+    told, features = policy.sample(images, state, ["lift"] * 4, task, noise, skill=skill)
+    _, own = policy.sample(images, state, ["lift"] * 4, task, noise)
+    assert features.skill_probs is not None and own.skill_probs is not None
+    torch.testing.assert_close(features.skill_probs, own.skill_probs)  # the head's p, reported
+    # A head certain of `skill` samples what the given skill does.
+    policy.skill_logits = lambda z, e: 1e4 * F.one_hot(skill, 3).float()  # type: ignore[method-assign]
+    certain, _ = policy.sample(images, state, ["lift"] * 4, task, noise)
+    torch.testing.assert_close(told, certain)
+    assert not torch.allclose(told, policy.sample(  # another skill, another chunk
+        images, state, ["lift"] * 4, task, noise, skill=torch.tensor([0, 1, 2, 0]))[0])
+
+
 def test_execution_routing_is_validated() -> None:
     with pytest.raises(Exception, match="execution_routing"):
         ModelConfig(execution_routing="argmax")  # type: ignore[arg-type]
