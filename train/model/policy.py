@@ -217,13 +217,8 @@ class SCEPolicy(nn.Module):
         z, e = self.condition(images, state, instructions)
         logits = self.skill_logits(z, e)
         probs = torch.softmax(logits, dim=-1) if logits is not None else None
-        predicted = probs
-        if skill is not None and probs is not None:
-            probs = F.one_hot(skill, probs.shape[-1]).to(probs.dtype)
         route: torch.Tensor | None
-        if skill is not None and probs is not None and self.spec.adapter != "task-moe":
-            route = skill
-        elif self.spec.adapter == "task-moe":
+        if self.spec.adapter == "task-moe":
             route = task
         elif probs is None:
             route = torch.zeros_like(task)
@@ -231,6 +226,10 @@ class SCEPolicy(nn.Module):
             route = None  # the p-weighted mixture of the execution experts
         else:
             route = probs.argmax(-1)  # Eq. (3): hard routing by the predicted skill
+        predicted = probs
+        if skill is not None and probs is not None:
+            probs = F.one_hot(skill, probs.shape[-1]).to(probs.dtype)
+            route = task if self.spec.adapter == "task-moe" else skill
         x = noise
         hidden = torch.empty(0)
         alphas = None
