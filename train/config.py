@@ -35,7 +35,7 @@ METHODS: tuple[str, ...] = (
     "sce-no-eeb",
     "multitask",
 )
-Trainable = Literal["all", "adapters"]
+Trainable = Literal["all", "adapters", "adapters+language"]
 
 
 @dataclass(frozen=True)
@@ -112,7 +112,9 @@ class OptimConfig:
 
     steps_per_stage: optimiser updates per stage (multitask: this times the number of stages).
     skill_weight: lambda of the objective L = L_flow + lambda L_skill (Sec. 3.5).
-    trainable: after the first stage, train "all" parameters or only the "adapters" and heads.
+    trainable: after the first stage, train "all" parameters, only the "adapters" and heads, or
+        "adapters+language": those and the learned language encoder, whose words for later
+        tasks' objects are otherwise never trained (docs/RESULTS.md).
     checkpoint_every: steps between resumable checkpoints inside a stage.
     """
 
@@ -130,8 +132,11 @@ class OptimConfig:
     def __post_init__(self) -> None:
         if self.steps_per_stage < 1 or self.batch_size < 1:
             raise TrainError("optim.steps_per_stage and optim.batch_size must be >= 1")
-        if self.trainable not in ("all", "adapters"):
-            raise TrainError(f"optim.trainable must be all or adapters, got {self.trainable!r}")
+        if self.trainable not in ("all", "adapters", "adapters+language"):
+            raise TrainError(
+                "optim.trainable must be all, adapters or adapters+language, "
+                f"got {self.trainable!r}"
+            )
 
 
 @dataclass(frozen=True)

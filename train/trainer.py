@@ -154,10 +154,13 @@ def _lr(step: int, total: int, warmup: int, base: float) -> float:
 
 
 def _trainable(policy: SCEPolicy, config: TrainConfig, stage: int) -> list[torch.nn.Parameter]:
-    adapters_only = (
-        config.optim.trainable == "adapters" and stage > 0 and policy.spec.adapter != "none"
-    )
-    keep = {id(p) for p in policy.adapter_parameters()} if adapters_only else None
+    trainable = config.optim.trainable
+    keep: set[int] | None = None
+    if trainable != "all" and stage > 0 and policy.spec.adapter != "none":
+        kept = policy.adapter_parameters()
+        if trainable == "adapters+language":
+            kept += list(policy.language.parameters())
+        keep = {id(p) for p in kept}
     params = []
     for param in policy.parameters():
         param.requires_grad_(keep is None or id(param) in keep)

@@ -29,6 +29,7 @@ def test_yaml_and_overrides_resolve_to_one_typed_config(tmp_path: Path) -> None:
         (["data.chunk=0"], "chunk"),
         (["model.hidden=30", "model.heads=4"], "divide"),
         (["justtext"], "key=value"),
+        (["optim.trainable=decoder"], "adapters\\+language"),
     ],
 )
 def test_bad_settings_are_rejected(items: list[str], message: str) -> None:

@@ -251,11 +251,16 @@ def test_eval_episodes_evaluates_in_closed_loop_after_every_stage(
     assert len(metrics["R"]) == 2 and metrics["complete"]
 
 
-@pytest.mark.parametrize("trainable", ["adapters", "all"])
+@pytest.mark.parametrize("trainable", ["adapters", "adapters+language", "all"])
 def test_what_trains_after_the_first_stage(trainable: str, shards: Path, tmp_path: Path) -> None:
     run = _run(shards, tmp_path / trainable, tiny_config("sce", steps=2, trainable=trainable))
     first, second = stage_weights(run.root, 0), stage_weights(run.root, 1)
-    backbone = [k for k in first if not k.startswith(("adapters.", "skill_head."))]
+    language = [k for k in first if k.startswith("language.")]
+    backbone = [
+        k for k in first if not k.startswith(("adapters.", "skill_head.", "language."))
+    ]
     frozen = all(torch.equal(first[k], second[k]) for k in backbone)
-    assert frozen == (trainable == "adapters")
+    assert frozen == (trainable != "all")
+    language_moved = any(not torch.equal(first[k], second[k]) for k in language)
+    assert language_moved == (trainable != "adapters")
     assert any(not torch.equal(first[k], second[k]) for k in first if k.startswith("adapters."))
