@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 import yaml
 
@@ -132,11 +132,9 @@ class OptimConfig:
     def __post_init__(self) -> None:
         if self.steps_per_stage < 1 or self.batch_size < 1:
             raise TrainError("optim.steps_per_stage and optim.batch_size must be >= 1")
-        if self.trainable not in ("all", "adapters", "adapters+language"):
-            raise TrainError(
-                "optim.trainable must be all, adapters or adapters+language, "
-                f"got {self.trainable!r}"
-            )
+        if self.trainable not in get_args(Trainable):
+            choices = ", ".join(get_args(Trainable))
+            raise TrainError(f"optim.trainable must be one of {choices}, got {self.trainable!r}")
 
 
 @dataclass(frozen=True)

@@ -229,7 +229,7 @@ class SCEPolicy(nn.Module):
         predicted = probs
         if skill is not None and probs is not None:
             probs = F.one_hot(skill, probs.shape[-1]).to(probs.dtype)
-            route = task if self.spec.adapter == "task-moe" else skill
+            route = skill  # probs exist only with a skill head, so never for task-moe
         x = noise
         hidden = torch.empty(0)
         alphas = None
