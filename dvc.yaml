@@ -13,7 +13,7 @@ stages:
   annotate:
     cmd: >-
       sce-annotate data/demos --out data/shards --workers ${annotate.workers}
-      --state ${annotate.state} --quiet
+      --state ${annotate.state} --skill-names ${annotate.skill_names} --quiet
     deps: [data/demos]
     params: [annotate]
     outs: [data/shards]

@@ -29,6 +29,7 @@ record:
 annotate:
   workers: 2
   state: robot+objects  # observation.state = robot state, then the recorded object poses
+  skill_names: object
 
 train:
   threads: 2

@@ -32,6 +32,7 @@ record:
 annotate:
   workers: 2
   state: robot
+  skill_names: object
 
 train:
   threads: 2

@@ -15,6 +15,7 @@ record:
 annotate:
   workers: 1
   state: robot                       # observation.state: robot, or robot+objects
+  skill_names: object                # or action: skills named "grasp", not "grasp the can"
 
 # A TrainConfig (train/config.py), read by `sce-train --config params.yaml --config-section train`;
 # method and seed come from the matrix below.

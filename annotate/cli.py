@@ -248,6 +248,11 @@ def run_command(
         str | None, typer.Option(help="When the model gives no valid answer after retries: "
                                  "fail (stop) or stub (name the segment with the stub).")
     ] = None,
+    skill_names: Annotated[
+        str | None, typer.Option(help="Granularity of the stub's skill names (and of the "
+                                 "model grounders' stub fallback): object (default, \"grasp "
+                                 "the can\") or action (\"grasp\", shared by every task).")
+    ] = None,
     workers: Annotated[
         int | None, typer.Option(help="Processes for reading, segmentation and encoding; the "
                                  "result does not depend on it.")
@@ -325,6 +330,7 @@ def run_command(
                 "grounding": {
                     "grounder": grounder, "base_url": base_url, "model": model,
                     "model_path": model_path, "cache_dir": cache_dir, "fallback": fallback,
+                    "skill_names": skill_names,
                 },
                 "pipeline": {
                     "workers": workers, "executor": executor, "ray_address": ray_address,

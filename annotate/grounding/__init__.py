@@ -53,7 +53,7 @@ GrounderFactory = Callable[[GroundingConfig], Grounder]
 
 
 def _stub(config: GroundingConfig) -> Grounder:
-    return StubGrounder()
+    return StubGrounder(skill_names=config.skill_names)
 
 
 def _openai(config: GroundingConfig) -> Grounder:

@@ -12,7 +12,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Literal, Protocol, runtime_checkable
+from typing import Literal, Protocol, get_args, runtime_checkable
 
 import numpy as np
 
@@ -22,6 +22,7 @@ Boundary = Literal["start", "gripper", "motion"]
 GripperEvent = Literal["close", "open"]
 Source = Literal["stub", "openai", "transformers", "fallback"]
 Fallback = Literal["fail", "stub"]
+SkillNames = Literal["object", "action"]
 
 _BOUNDARIES = ("start", "gripper", "motion")
 _EVENTS = ("close", "open", None)
@@ -236,6 +237,10 @@ class GroundingConfig:
     model_path: the local model directory of the "transformers" grounder; device: its torch
     device (None: CUDA when available, else CPU).
     max_new_tokens: answer length limit; temperature: 0 = greedy, reproducible.
+    skill_names: the granularity of the stub's names (and of the model grounders' stub
+    fallback): "object" names the object ("grasp the can"), so only tasks that name the same
+    object share a skill; "action" keeps the action alone ("grasp"), shared by every task that
+    does it.
     """
 
     grounder: str = "stub"
@@ -253,6 +258,7 @@ class GroundingConfig:
     device: str | None = None
     max_new_tokens: int = 256
     temperature: float = 0.0
+    skill_names: SkillNames = "object"
 
     def __post_init__(self) -> None:
         for name in ("cache_dir", "model_path"):
@@ -266,6 +272,8 @@ class GroundingConfig:
             (self.backoff_s >= 0, "backoff_s must be >= 0"),
             (self.concurrency >= 1, "concurrency must be >= 1"),
             (self.fallback in ("fail", "stub"), "fallback must be 'fail' or 'stub'"),
+            (self.skill_names in get_args(SkillNames),
+             "skill_names must be one of " + ", ".join(get_args(SkillNames))),
             (self.max_new_tokens >= 1, "max_new_tokens must be >= 1"),
             (self.temperature >= 0, "temperature must be >= 0"),
             (bool(self.api_key_env.strip()), "api_key_env must name an environment variable"),

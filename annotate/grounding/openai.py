@@ -101,7 +101,7 @@ class OpenAIGrounder:
                                  f"characters an HTTP header cannot carry")
         self._slots = threading.BoundedSemaphore(config.concurrency)
         self._cache = ResponseCache(config.cache_dir) if config.cache_dir is not None else None
-        self._stub = StubGrounder(source="fallback")
+        self._stub = StubGrounder(source="fallback", skill_names=config.skill_names)
         self.requests_sent = 0  # how many POSTs went out (cache hits send none)
         self._count_lock = threading.Lock()
 

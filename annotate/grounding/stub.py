@@ -11,6 +11,9 @@ The action, from the segment's summary:
   holding, the clause pulls / pushes / turns (open the door, close the drawer): pull / push / turn;
   holding, mostly up -> lift; mostly down -> lower onto/into the destination; else carry to it;
   gripper open, objects left to grasp -> reach; nothing left -> retreat from the destination.
+
+With `skill_names="action"` a name is its action alone ("grasp", "lower", "retreat"): every task
+that grasps shares one "grasp" skill, whatever it grasps.
 """
 
 from __future__ import annotations
@@ -19,7 +22,14 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from annotate.grounding.base import Candidate, KnownSkill, SegmentView, Source, find_existing
+from annotate.grounding.base import (
+    Candidate,
+    KnownSkill,
+    SegmentView,
+    SkillNames,
+    Source,
+    find_existing,
+)
 from annotate.grounding.nouns import Clause, InstructionNouns, parse_instruction
 
 __all__ = ["StubGrounder", "name_segment"]
@@ -88,7 +98,17 @@ def _free_motion(view: SegmentView, nouns: InstructionNouns) -> _Named:
     return _Named(f"retreat from the {place}", f"Move the open gripper away from the {place}.")
 
 
-def name_segment(view: SegmentView, nouns: InstructionNouns | None = None) -> tuple[str, str]:
+def _action_only(named: _Named) -> _Named:
+    """The action of an object-level name: every name above starts with its verb."""
+    verb = named.name.split()[0]
+    if verb == named.name:
+        return named
+    return _Named(verb, f"{verb.capitalize()}, whatever the object (e.g. {named.name}).")
+
+
+def name_segment(
+    view: SegmentView, nouns: InstructionNouns | None = None, skill_names: SkillNames = "object"
+) -> tuple[str, str]:
     """(name, one-sentence description) of the skill `view` performs, by the rules above."""
     nouns = nouns if nouns is not None else parse_instruction(view.instruction)
     event = view.motion.gripper_event
@@ -105,14 +125,17 @@ def name_segment(view: SegmentView, nouns: InstructionNouns | None = None) -> tu
         named = _holding_motion(view, _clause_at(nouns, view.grasps_before - 1))
     else:
         named = _free_motion(view, nouns)
+    if skill_names == "action":
+        named = _action_only(named)
     return named.name, named.description
 
 
 class StubGrounder:
     """Names segments by rule (see the module docstring); reuses known skills by exact name."""
 
-    def __init__(self, source: Source = "stub") -> None:
+    def __init__(self, source: Source = "stub", skill_names: SkillNames = "object") -> None:
         self.source: Source = source
+        self.skill_names: SkillNames = skill_names
         self._nouns: dict[str, InstructionNouns] = {}
 
     def _parse(self, instruction: str) -> InstructionNouns:
@@ -123,7 +146,7 @@ class StubGrounder:
         return nouns
 
     def ground(self, view: SegmentView, skills: Sequence[KnownSkill]) -> Candidate:
-        name, description = name_segment(view, self._parse(view.instruction))
+        name, description = name_segment(view, self._parse(view.instruction), self.skill_names)
         return Candidate(name, description, find_existing(name, skills), self.source)
 
     def ground_many(

@@ -117,7 +117,7 @@ class TransformersGrounder:
         self.path = path
         self._identity = model_identity(path)
         self._cache = ResponseCache(config.cache_dir) if config.cache_dir is not None else None
-        self._stub = StubGrounder(source="fallback")
+        self._stub = StubGrounder(source="fallback", skill_names=config.skill_names)
         self._lock = threading.Lock()
         self._loaded: tuple[Any, Any, str] | None = None
         self.generations = 0  # how many times the model ran (cache hits run none)

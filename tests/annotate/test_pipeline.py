@@ -149,6 +149,27 @@ def test_mixed_formats_one_run_shares_skills_across_tasks(mixed_run: tuple[Resul
     assert set(tasks_of) == set(names)  # every skill of the base is used by some episode
 
 
+def test_action_skill_names_share_one_skill_per_action_across_tasks(
+    mixed: Path, mixed_run: tuple[Result, Path], tmp_path: Path
+) -> None:
+    by_object, object_out = mixed_run
+    out = tmp_path / "shards"
+    by_action = invoke(mixed, "--out", out, "--quiet", "--skill-names", "action")
+    # Each task's skill sequence is the object-level one with the objects dropped...
+    assert sequences(by_action) == {
+        task: [name.split()[0] for name in names] for task, names in sequences(by_object).items()}
+    # ...so there are fewer skills, and every one is an action that any task can reuse.
+    actions = set(skill_names(out).values())
+    assert actions == {name.split()[0] for name in skill_names(object_out).values()}
+    assert len(actions) < len(skill_names(object_out))
+    assert manifest(out)["runs"][-1]["config"]["grounding"]["skill_names"] == "action"
+    refused = invoke(mixed, "--out", tmp_path / "bad", "--quiet", "--skill-names", "verb", code=1)
+    line = refused.stderr.strip()
+    assert line.startswith("sce-annotate: error: ") and "\n" not in line
+    assert line.endswith("skill_names must be one of object, action")
+    assert not (tmp_path / "bad").exists()
+
+
 # --- 2. the shards open with other tools -----------------------------------------------------
 
 

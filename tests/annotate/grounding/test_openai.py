@@ -184,6 +184,8 @@ def test_stub_fallback_after_the_retries(server: ScriptedServer,
         ("reach the black bowl", "fallback", None), ("grasp the black bowl", "fallback", 4)]
     assert server.script.requests == 6  # 3 attempts per segment
     assert "HTTP 500" in caplog.text and SECRET not in caplog.text
+    g = grounder(server, [], default="500", retries=0, fallback="stub", skill_names="action")
+    assert [c.name for c in g.ground_many(VIEWS[:2], [])] == ["reach", "grasp"]
 
 
 def test_fail_raises_one_line(server: ScriptedServer) -> None:

@@ -44,6 +44,21 @@ def test_pick_and_place_sequence() -> None:
         "carry the red cube to the green cube", "lower the red cube onto the green cube"]
 
 
+def test_action_names_drop_the_object_and_are_shared_by_any_object() -> None:
+    action = get_grounder("stub", GroundingConfig(skill_names="action"))
+    can = ground_all(action, episode("put the can in its bin"), [])
+    assert [c.name for c in can] == [
+        "reach", "grasp", "lift", "carry", "lower", "release", "retreat"]
+    assert can[1].description == "Grasp, whatever the object (e.g. grasp the can)."
+    skills = [KnownSkill(i, c.name, c.description) for i, c in enumerate(can)]
+    milk = ground_all(action, episode("put the milk carton in its bin"), skills)
+    assert [c.existing_id for c in milk] == list(range(7))
+    door = ground_all(action, episode("open the door"), skills)
+    assert [c.name for c in door[:3]] == ["reach", "grasp", "pull"]
+    # The object level, the default, keeps them apart.
+    assert names(episode("put the milk carton in its bin"))[1] == "grasp the milk carton"
+
+
 def test_names_are_reused_across_tasks_and_match_known_skills() -> None:
     stub = StubGrounder()
     first = ground_all(stub, episode("put the can in its bin"), [])
@@ -153,7 +168,7 @@ def test_config_validation_and_dict() -> None:
     json.dumps(data)
     assert data["api_key_env"] == "OPENAI_API_KEY" and data["cache_dir"] == "cache"
     for bad in ({"timeout_s": 0}, {"retries": -1}, {"concurrency": 0}, {"fallback": "maybe"},
-                {"temperature": -1.0}, {"max_new_tokens": 0}):
+                {"temperature": -1.0}, {"max_new_tokens": 0}, {"skill_names": "verb"}):
         with pytest.raises(GroundingError, match="grounding config"):
             GroundingConfig(**bad)  # type: ignore[arg-type]
 
