@@ -272,6 +272,12 @@ def run_command(
         bool, typer.Option(help="Finish the interrupted last run in OUT (safe after kill -9; "
                                  "same settings; workers and --skip-bad may change).")
     ] = False,
+    abandon: Annotated[
+        bool, typer.Option(help="Close the interrupted last run in OUT as it stands (the "
+                                "episodes it committed stay) and start a new run with these "
+                                "settings. A run that failed on an error needs neither this "
+                                "nor --resume: it closed itself.")
+    ] = False,
     preview: Annotated[
         Path | None, typer.Option(help="Write one PNG per episode here: key frames, segments "
                                   "coloured by skill, gripper and speed, boundaries.")
@@ -343,7 +349,8 @@ def run_command(
             },
         )
         summary = annotate(
-            demos, out, resolved, skill_base=skill_base, resume=resume, preview=preview,
+            demos, out, resolved, skill_base=skill_base, resume=resume, abandon=abandon,
+            preview=preview,
             progress=not quiet,
             on_skip=lambda reason: typer.echo(f"skipped: {reason}", err=True),
         )

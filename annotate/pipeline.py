@@ -31,8 +31,18 @@ from annotate.manifest import MANIFEST, Manifest, load_manifest, save_manifest
 from annotate.prepare import PreparedEpisode, prepare_input
 from annotate.preview import write_preview
 from annotate.readers.detect import iter_inputs
+from annotate.rollback import close_failed_run, interrupted_message
 from annotate.shards import DATA_DIR, EpisodeRows, Layout, part_path, schema, write_part
-from skillbase import LockTimeoutError, SkillBase, dumps, locked, open_session, save, utc_now
+from skillbase import (
+    LockTimeoutError,
+    SkillBase,
+    SkillBaseError,
+    dumps,
+    locked,
+    open_session,
+    save,
+    utc_now,
+)
 
 SKILLBASE_COPY = "skillbase.json"
 
@@ -45,6 +55,7 @@ class RunSummary:
     episodes: int = 0
     frames: int = 0
     segments: int = 0
+    demo_seconds: float = 0.0  # the episodes' duration (span plus one frame period)
     skills_added: int = 0
     skills_reused: int = 0
     skipped: list[dict[str, str]] = field(default_factory=list)
@@ -88,8 +99,16 @@ def _check_resume_settings(run: dict[str, Any], config: AnnotateConfig) -> None:
         more = f" (and {len(changed) - 1} more)" if len(changed) > 1 else ""
         raise AnnotateError(
             f"--resume needs the settings of run {run['run']}: {key} was {before.get(key)!r}, "
-            f"now {now.get(key)!r}{more}"
+            f"now {now.get(key)!r}{more}; to use the new settings, rerun with --abandon "
+            f"instead of --resume (it keeps what run {run['run']} committed)"
         )
+
+
+def _duration(times: Any) -> float:
+    """Seconds an episode lasts: its span plus one (mean) frame period."""
+    if len(times) < 2:
+        return 0.0
+    return float(times[-1] - times[0]) * len(times) / (len(times) - 1)
 
 
 def _sha256(path: Path) -> str:
@@ -206,6 +225,7 @@ class _Run:
         )
         self.summary.episodes += 1
         self.summary.frames += episode.length
+        self.summary.demo_seconds += _duration(episode.timestamps)
         self.summary.segments += len(episode.segments)
         self.summary.sequences.setdefault(episode.task, [name for _, name in assigned])
         if len(self.entries) >= self.config.pipeline.flush_every:
@@ -264,6 +284,7 @@ def annotate(
     *,
     skill_base: Path | None = None,
     resume: bool = False,
+    abandon: bool = False,
     preview: Path | None = None,
     progress: bool = True,
     on_skip: Callable[[str], None] | None = None,
@@ -273,8 +294,14 @@ def annotate(
     skill_base: the versioned JSON skill base to grow (default: `out/skillbase.json`).
     resume: continue the interrupted last run (same output settings; what it committed is
     kept); with no interrupted run (killed before its first manifest write) a run starts.
+    abandon: close an interrupted last run as it stands (its committed episodes stay) and
+    start a new one. A run that fails on an error closes itself (`annotate.rollback`): the
+    corrected rerun needs neither flag.
     One run at a time per shards folder: a second one fails at once (a file lock).
     """
+    if resume and abandon:
+        raise AnnotateError("--resume and --abandon exclude each other")
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     with contextlib.ExitStack() as stack:
         try:
@@ -282,7 +309,19 @@ def annotate(
             stack.enter_context(locked(out / MANIFEST, timeout=0))
         except LockTimeoutError as err:
             raise AnnotateError(f"{out}: another sce-annotate run is writing it ({err})") from err
-        return _annotate(inputs, out, config, skill_base, resume, preview, progress, on_skip)
+        return _annotate(
+            inputs, out, config, skill_base, _Mode(resume, abandon, created), preview, progress,
+            on_skip,
+        )
+
+
+@dataclass(frozen=True)
+class _Mode:
+    """How a run treats the folder's last run: resume it, abandon it; whether it made `out`."""
+
+    resume: bool
+    abandon: bool
+    created: bool
 
 
 def _annotate(
@@ -290,7 +329,7 @@ def _annotate(
     out: Path,
     config: AnnotateConfig,
     skill_base: Path | None,
-    resume: bool,
+    mode: _Mode,
     preview: Path | None,
     progress: bool,
     on_skip: Callable[[str], None] | None,
@@ -298,10 +337,15 @@ def _annotate(
     started = time.perf_counter()
     manifest = load_manifest(out)
     interrupted = manifest.interrupted_run()
-    if interrupted and not resume:
-        raise AnnotateError(
-            f"{out}: run {interrupted['run']} was interrupted; pass --resume to finish it"
-        )
+    if interrupted and mode.abandon:
+        interrupted["finished"], interrupted["abandoned"] = _now(), True
+        save_manifest(manifest, out)
+        interrupted = None
+    elif interrupted and not mode.resume:
+        raise AnnotateError(interrupted_message(out, interrupted))
+    # Work that can fail on the user's input before the run entry exists.
+    paths = [str(p) for p in iter_inputs(inputs)]
+    embedder = load_embedder(config.match.embedder_path)
     base_path = skill_base or out / SKILLBASE_COPY
     if interrupted:
         _check_resume_settings(interrupted, config)
@@ -323,10 +367,36 @@ def _annotate(
         )
         save_manifest(manifest, out)
     summary = RunSummary(run=run_id)
-    paths = [str(p) for p in iter_inputs(inputs)]
+    try:
+        _work(inputs, out, config, manifest, run_id, base_path, embedder, paths, preview,
+              progress, on_skip, summary)
+    except (AnnotateError, SkillBaseError, OSError) as err:
+        # Closed from the last commit (see annotate.rollback); the skill base session has
+        # written nothing since its last commit, and its lock is released by now.
+        close_failed_run(out, run_id, " ".join(str(err).split()), summary.skipped,
+                         created=mode.created)
+        raise
+    summary.seconds = time.perf_counter() - started
+    return summary
+
+
+def _work(
+    inputs: Path,
+    out: Path,
+    config: AnnotateConfig,
+    manifest: Manifest,
+    run_id: str,
+    base_path: Path,
+    embedder: Any,
+    paths: list[str],
+    preview: Path | None,
+    progress: bool,
+    on_skip: Callable[[str], None] | None,
+    summary: RunSummary,
+) -> None:
+    """The run itself, from the skill base lock to the closing manifest."""
     skip = manifest.episode_ids()
     seen = set(skip)  # the workers only know `skip`; copies within this run are caught here
-    embedder = load_embedder(config.match.embedder_path)
     with open_session(
         base_path, run=run_id, embedder=embedder, threshold=config.match.threshold
     ) as session:
@@ -365,5 +435,3 @@ def _annotate(
         # Also when nothing was committed: a shared base may have grown since the last copy.
         run.write_copy(session.base)
         save_manifest(manifest, out)
-    summary.seconds = time.perf_counter() - started
-    return summary

@@ -667,7 +667,7 @@ def test_a_resumed_openai_run_asks_the_same_questions(
 # --- 8. bad input ----------------------------------------------------------------------------
 
 
-def test_bad_input_stops_cleanly_resumes_and_skip_bad_counts_it(
+def test_bad_input_stops_cleanly_and_the_corrected_rerun_needs_no_manual_step(
     recorded: dict[str, list[Path]], tmp_path: Path
 ) -> None:
     demos = gather(tmp_path / "demos", [*recorded["lift"], *recorded["stack"]])
@@ -678,22 +678,21 @@ def test_bad_input_stops_cleanly_resumes_and_skip_bad_counts_it(
     failed = invoke(demos, "--out", out, "--flush-every", "1", "--quiet", code=1)
     (line,) = failed.stderr.strip().splitlines()
     assert line.startswith("sce-annotate: error: ") and str(garbage) in line
+    # The failed run closed itself: what it committed stays, nothing is left "interrupted".
     data = assert_consistent(out)
-    assert data is not None and data["runs"][0]["finished"] is None
+    assert data is not None and data["runs"][0]["finished"] is not None
+    assert str(garbage) in data["runs"][0]["failed"]
     assert [e["task"] for e in data["episodes"]] == ["lift", "lift"]
-    # A new run is refused until the interrupted one is finished ...
-    refused = invoke(demos, "--out", out, "--flush-every", "1", "--quiet", code=1)
-    assert "--resume" in refused.stderr
-    # ... and --resume with another output setting is refused too (it would mix two runs' rows).
-    other = invoke(demos, "--out", out, "--flush-every", "2", "--resume", "--quiet", code=1)
-    assert "flush_every" in other.stderr
-    resumed = invoke(demos, "--out", out, "--flush-every", "1", "--resume", "--skip-bad",
-                     "--quiet")
-    assert summary_value(resumed, "inputs skipped") == "1"
-    assert summary_value(resumed, "episodes") == "2"  # the stack episodes
+    assert not list(out.glob(".*tmp*")) and not list(out.glob("data/**/.*"))
+    # The corrected command runs at once: no --resume, no rm.
+    fixed = invoke(demos, "--out", out, "--flush-every", "1", "--skip-bad", "--quiet")
+    assert summary_value(fixed, "inputs skipped") == "1"
+    assert summary_value(fixed, "episodes") == "2"  # the stack episodes
+    assert summary_value(fixed, "episodes already in the shards") == "2"
     data = assert_consistent(out)
-    assert data is not None and len(data["episodes"]) == 4 and data["runs"][0]["finished"]
-    assert [s["path"] for s in data["runs"][0]["skipped"]] == [str(garbage)]
+    assert data is not None and len(data["episodes"]) == 4
+    assert [r.get("failed") is None for r in data["runs"]] == [False, True]
+    assert [s["path"] for s in data["runs"][1]["skipped"]] == [str(garbage)]
 
     # --skip-bad from the start: the same rows; --preview: one PNG per episode.
     previews = tmp_path / "previews"
@@ -710,6 +709,45 @@ def test_bad_input_stops_cleanly_resumes_and_skip_bad_counts_it(
         image = cv2.imread(str(png))
         assert image is not None and image.shape[0] > 100 and image.shape[1] > 100
     assert not list(previews.glob(".*"))
+
+
+def test_a_failed_first_run_leaves_no_folder_and_the_fixed_command_just_runs(
+    recorded: dict[str, list[Path]], tmp_path: Path
+) -> None:
+    """A missing role (a topic map naming a topic the bag lacks) stops the first run before it
+    commits anything: the folder it made is gone, and the command without the bad map runs."""
+    demos = gather(tmp_path / "demos", recorded["lift"])  # MCAP
+    topics = tmp_path / "topics.yaml"
+    topics.write_text("eef_pose: {topic: /robot/no_such_pose}\n", encoding="utf-8")
+    out = tmp_path / "shards"
+    failed = invoke(demos, "--out", out, "--topic-map", topics, "--quiet", code=1)
+    assert "/robot/no_such_pose" in failed.stderr
+    assert not out.exists()
+    fixed = invoke(demos, "--out", out, "--quiet")
+    assert summary_value(fixed, "episodes") == "2"
+    assert len(assert_consistent(out)["runs"]) == 1  # type: ignore[index]
+
+
+def test_a_killed_run_names_resume_and_abandon_and_abandon_starts_over(
+    recorded: dict[str, list[Path]], tmp_path: Path
+) -> None:
+    """kill -9 after the first commit: the next run names both ways on; --abandon with another
+    setting keeps the committed episode and annotates the rest in a new run."""
+    demos = gather(tmp_path / "demos", recorded["lift"])
+    out = tmp_path / "shards"
+    args = [str(demos), "--out", str(out), "--flush-every", "1", "--quiet"]
+    assert run_cli(args, crash="commit:1").returncode == -signal.SIGKILL
+    refused = run_cli(args)
+    assert refused.returncode == 1
+    assert "--resume" in refused.stderr and "--abandon" in refused.stderr
+    other = run_cli([*args[:3], "--flush-every", "2", "--resume"])
+    assert other.returncode == 1 and "--abandon" in other.stderr
+    done = run_cli([*args[:3], "--flush-every", "2", "--abandon", "--quiet"])
+    assert done.returncode == 0, done.stderr
+    data = assert_consistent(out)
+    assert data is not None and len(data["episodes"]) == 2
+    assert [bool(r.get("abandoned")) for r in data["runs"]] == [True, False]
+    assert all(r["finished"] for r in data["runs"])
 
 
 def test_a_copied_input_is_annotated_once(recorded: dict[str, list[Path]], tmp_path: Path
