@@ -199,6 +199,11 @@ def format_summary(summary: RunSummary) -> str:
         ("episodes", str(summary.episodes)),
         ("frames", str(summary.frames)),
         ("segments", str(summary.segments)),
+        ("segments before merging", str(summary.phase1_segments)),
+        ("gripper boundaries timed by", ", ".join(
+            f"{source} ({count})" for source, count in sorted(summary.gripper_sources.items())
+        ) or "-"),
+        ("sync warnings", str(sum(summary.sync_warnings.values()))),
         ("skills added", str(summary.skills_added)),
         ("skills reused", str(summary.skills_reused)),
         ("episodes already in the shards", str(summary.duplicates)),
@@ -206,6 +211,10 @@ def format_summary(summary: RunSummary) -> str:
         ("time", f"{summary.seconds:.1f} s"),
     ]
     lines = [f"{key:32s} {value}" for key, value in rows]
+    warned = {path: n for path, n in summary.sync_warnings.items() if n}
+    if warned:
+        lines.append("sync warnings per input (all of them in manifest.json):")
+        lines += [f"  {path}: {count}" for path, count in warned.items()]
     if summary.sequences:
         lines.append("skill sequence per task (first episode):")
         for task, names in summary.sequences.items():
@@ -383,6 +392,51 @@ def skills_command(
             typer.echo(format_diff(diff(old, new)))
     except SkillBaseError as error:
         _fail(error)
+
+
+@app.command("export")
+def export_command(
+    shards: Annotated[Path, typer.Argument(help="A shards folder written by sce-annotate.")],
+    out: Annotated[Path, typer.Option(help="Dataset folder to create (must not exist); "
+                                      "built beside it in .NAME.incomplete, renamed when "
+                                      "complete.")],
+    fmt: Annotated[str, typer.Option("--format", help="Output format: lerobot (LeRobot "
+                                     "dataset v3.0, the only one).")] = "lerobot",
+    prompt: Annotated[str, typer.Option(help="The frame's language prompt (LeRobot's task): "
+                                        "instruction (the episode's) or skill (the name of "
+                                        "the skill the frame is grounded in).")] = "instruction",
+    vcodec: Annotated[str, typer.Option(help="Video codec: h264 (libx264; every FFmpeg "
+                                        "decodes it) or av1 (libsvtav1; smaller).")] = "h264",
+    crf: Annotated[int, typer.Option(help="Encoder quality (constant rate factor): lower is "
+                                     "closer to the shards' frames and larger.")] = 18,
+    gop: Annotated[int, typer.Option(help="Frames between keyframes (2, as LeRobot: fast "
+                                     "random access for training).")] = 2,
+    pix_fmt: Annotated[str, typer.Option(help="yuv420p (LeRobot's, plays everywhere) or "
+                                         "yuv444p (h264 only: full-resolution colour).")
+                       ] = "yuv420p",
+    fps: Annotated[int | None, typer.Option(help="Dataset frame rate (default: from the "
+                                            "shards' timestamps).")] = None,
+    frames_per_file: Annotated[int, typer.Option(help="Frames per data file and mp4 before "
+                                                 "the next file begins.")] = 20_000,
+    robot_type: Annotated[str | None, typer.Option(help="robot_type in meta/info.json.")
+                          ] = "panda",
+    quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
+) -> None:
+    """Export annotated shards as a LeRobot v3.0 dataset: Parquet frames, MP4 video per
+    camera, and each frame's skill as its subtask (subtask_index, meta/subtasks.parquet)."""
+    from annotate.export import ExportConfig, export_lerobot, format_report
+
+    try:
+        if fmt != "lerobot":
+            raise AnnotateError(f"--format {fmt}: unknown export format (known: lerobot)")
+        config = ExportConfig(
+            vcodec=vcodec, crf=crf, gop=gop, pix_fmt=pix_fmt, prompt=prompt,  # type: ignore[arg-type]
+            fps=fps, frames_per_file=frames_per_file, robot_type=robot_type,
+        )
+        report = export_lerobot(shards, out, config, progress=not quiet)
+    except AnnotateError as error:
+        _fail(error)
+    typer.echo(format_report(report))
 
 
 if __name__ == "__main__":  # after every command is registered

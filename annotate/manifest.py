@@ -20,6 +20,17 @@ MANIFEST = "manifest.json"
 TOOL_VERSION = "0.1.0"
 
 
+@dataclass(frozen=True)
+class EpisodeEntry:
+    """Where one committed episode's rows are: row group at `row_start` of part `file`."""
+
+    episode_id: str
+    task: str
+    file: str  # relative to the shards folder
+    row_start: int
+    frames: int
+
+
 @dataclass
 class Manifest:
     """The mutable in-memory manifest of one shards folder (written with `save`)."""
@@ -33,6 +44,19 @@ class Manifest:
 
     def episode_ids(self) -> frozenset[str]:
         return frozenset(e["episode_id"] for e in self.episodes)
+
+    def entries(self) -> list[EpisodeEntry]:
+        """The committed episodes in episode_index order; KeyError/TypeError when damaged."""
+        return [
+            EpisodeEntry(
+                episode_id=str(e["episode_id"]),
+                task=str(e["task"]),
+                file=str(e["file"]),
+                row_start=int(e["rows"][0]),
+                frames=int(e["frames"]),
+            )
+            for e in self.episodes
+        ]
 
     def task_index(self, task: str) -> int:
         """Index of `task` in the task order (first seen first), adding it if new."""

@@ -18,7 +18,9 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-SCHEMA_VERSION = 1
+# 2: adjacent segments grounded to the same skill are merged (annotate.merging), so no two
+# adjacent segments of an episode share a skill id; the columns are those of version 1.
+SCHEMA_VERSION = 2
 DATA_DIR = "data"
 BOUNDARIES = ("start", "gripper", "motion")
 IMAGE_PREFIX = "observation.images."
@@ -154,6 +156,54 @@ class EpisodeRows:
             "boundary": pa.array(boundary, pa.string()),
         }
         return pa.table([columns[f.name] for f in target], schema=target)
+
+
+def read_episode(path: Path, row_start: int, *, images: bool = True) -> EpisodeRows:
+    """The episode whose row group starts at row `row_start` of part `path`, as written.
+
+    The inverse of `EpisodeRows.table`: segments and skills come back from the per-frame
+    columns. images=False leaves the JPEG columns unread (`images` is then empty). Raises
+    `ValueError` naming the part when no row group starts there, `KeyError` for a missing
+    column and `OSError` / `pyarrow.ArrowException` for an unreadable file.
+    """
+    with pq.ParquetFile(path) as parquet:
+        starts = np.cumsum([0] + [parquet.metadata.row_group(i).num_rows
+                                  for i in range(parquet.metadata.num_row_groups)])
+        hits = np.flatnonzero(starts[:-1] == row_start)
+        if hits.size == 0:
+            raise ValueError(f"{path}: no row group starts at row {row_start}")
+        names = parquet.schema_arrow.names
+        columns = [n for n in names if images or not n.startswith(IMAGE_PREFIX)]
+        table = parquet.read_row_group(int(hits[0]), columns=columns)
+    column = table.column
+
+    def fixed(name: str) -> np.ndarray:
+        array = column(name).combine_chunks()
+        values = array.values.to_numpy(zero_copy_only=False).astype(np.float32)
+        return values.reshape(len(array), array.type.list_size)
+
+    segment = column("segment_index").to_numpy()
+    firsts = np.flatnonzero(np.r_[True, segment[1:] != segment[:-1]])
+    ends = column("segment_end").to_numpy()
+    boundary, skill = column("boundary").to_pylist(), column("skill").to_pylist()
+    skill_id = column("skill_id").to_numpy()
+    return EpisodeRows(
+        episode_id=str(column("episode_id")[0].as_py()),
+        episode_index=int(column("episode_index")[0].as_py()),
+        task=str(column("task")[0].as_py()),
+        task_index=int(column("task_index")[0].as_py()),
+        instruction=str(column("instruction")[0].as_py()),
+        timestamps=column("timestamp").to_numpy().astype(np.float64),
+        state=fixed("observation.state"),
+        action=fixed("action"),
+        images={
+            n[len(IMAGE_PREFIX) :]: column(n).to_pylist()
+            for n in columns
+            if n.startswith(IMAGE_PREFIX)
+        },
+        segments=[(int(f), int(ends[f]), str(boundary[f])) for f in firsts],
+        skills=[(int(skill_id[f]), str(skill[f])) for f in firsts],
+    )
 
 
 def part_path(root: Path, task: str, number: int) -> Path:

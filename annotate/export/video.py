@@ -1,0 +1,108 @@
+"""Camera frames -> one mp4 per camera and data file, encoded with PyAV (FFmpeg's libraries).
+
+Episodes are appended one after another to the same stream, as LeRobot v3.0 stores them: frame
+k of the file has presentation time k / fps, so an episode that starts at file frame s spans
+[s / fps, (s + length) / fps) seconds (`from_timestamp`, `to_timestamp` in meta/episodes).
+B-frames are off, so decode order is presentation order and the first frame's time is 0.
+"""
+
+from __future__ import annotations
+
+import logging
+from fractions import Fraction
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import av
+import numpy as np
+
+from annotate.export.config import ExportConfig
+from annotate.export.errors import ExportError
+
+
+def codec_options(config: ExportConfig) -> dict[str, str]:
+    """Encoder options: the keyframe interval, the quality, and no B-frames."""
+    options = {"g": str(config.gop), "crf": str(config.crf)}
+    if config.vcodec == "h264":
+        options["bf"] = "0"
+    else:
+        # SVT-AV1's fastest preset, as LeRobot encodes; AV1 has no B-frames to turn off.
+        options["preset"] = "12"
+    return options
+
+
+def video_info(config: ExportConfig, fps: int, height: int, width: int) -> dict[str, Any]:
+    """The `info` block of a video feature in meta/info.json, as LeRobot writes it."""
+    return {
+        "video.height": height,
+        "video.width": width,
+        "video.codec": config.vcodec,
+        "video.pix_fmt": config.pix_fmt,
+        "video.is_depth_map": False,
+        "video.fps": fps,
+        "video.channels": 3,
+        "has_audio": False,
+    }
+
+
+class VideoEncoder:
+    """One mp4 file of one camera: `write` frames episode after episode, then `close`.
+
+    Frames are uint8 (N, H, W, 3) RGB, top row first, all of one size (even height and width
+    for yuv420p, whose chroma planes are half size).
+    """
+
+    def __init__(self, path: Path, *, fps: int, height: int, width: int, config: ExportConfig
+                 ) -> None:
+        if config.pix_fmt == "yuv420p" and (height % 2 or width % 2):
+            raise ExportError(
+                f"{path}: {width}x{height} frames need even sides for yuv420p; "
+                "export with --pix-fmt yuv444p"
+            )
+        # FFmpeg logs every encoder's settings at INFO; keep the progress bar readable.
+        logging.getLogger("libav").setLevel(logging.WARNING)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self.height, self.width = height, width
+        self.frames = 0  # frames written so far: the next frame's index in the file
+        try:
+            self._container = av.open(str(path), mode="w", format="mp4")
+            stream = self._container.add_stream(
+                config.encoder, rate=Fraction(fps), options=codec_options(config)
+            )
+        except (av.FFmpegError, ValueError) as err:
+            raise ExportError(f"{path}: cannot start the {config.encoder} encoder ({err})") from err
+        stream.width, stream.height, stream.pix_fmt = width, height, config.pix_fmt
+        stream.time_base = Fraction(1, fps)
+        self._stream = stream
+
+    def write(self, frames: np.ndarray) -> None:
+        """Append frames uint8 (N, H, W, 3) RGB."""
+        if frames.shape[1:] != (self.height, self.width, 3):
+            raise ExportError(
+                f"{self.path}: frames of {frames.shape[2]}x{frames.shape[1]} in a "
+                f"{self.width}x{self.height} video (a camera changes size between episodes)"
+            )
+        for image in frames:
+            frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="rgb24")
+            frame.pts = self.frames
+            self._container.mux(self._stream.encode(frame))
+            self.frames += 1
+
+    def close(self) -> None:
+        """Flush the encoder and finish the file."""
+        if self._container is None:
+            return
+        try:
+            self._container.mux(self._stream.encode(None))
+        finally:
+            self._container.close()
+            self._container = None
+
+    def __enter__(self) -> VideoEncoder:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
+                 trace: TracebackType | None) -> None:
+        self.close()
