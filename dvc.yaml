@@ -35,6 +35,7 @@ stages:
       outs:
         - data/runs/${key}/checkpoints
         - data/runs/${key}/offline
+        - data/runs/${key}/normalizer
         - data/runs/${key}/tb
         - data/runs/${key}/config.yaml
         - data/runs/${key}/stages.json

@@ -51,7 +51,7 @@ train:
     lr: 0.001
     warmup_steps: 100
     skill_weight: 0.1
-    trainable: adapters
+    trainable: all        # every method trains every parameter at every stage (docs/TRAINING.md)
     checkpoint_every: 250
 
 evaluate:

@@ -39,7 +39,7 @@ train:
     lr: 0.001
     warmup_steps: 50
     skill_weight: 0.1
-    trainable: adapters   # after stage 1, adapter methods train adapters + skill head only (docs/TRAINING.md)
+    trainable: all        # every method trains every parameter at every stage (docs/TRAINING.md)
     checkpoint_every: 200
 
 evaluate:

@@ -112,7 +112,13 @@ def main(
             "(e.g. optim.lr=1e-3, data.chunk=16); repeatable.",
         ),
     ] = None,
-    quiet: Annotated[bool, typer.Option(help="No progress bars.")] = False,
+    quiet: Annotated[
+        bool,
+        typer.Option(
+            help="No progress bars: a log line per stage every 30 s instead (step, loss, "
+            "steps/s, ETA), readable in a log file (what DVC runs)."
+        ),
+    ] = False,
 ) -> None:
     """Train a stage-by-stage continual-learning run on skill-annotated shards."""
     try:

@@ -36,6 +36,8 @@ METHODS: tuple[str, ...] = (
     "multitask",
 )
 Trainable = Literal["all", "adapters", "adapters+language"]
+NormalizerFit = Literal["first", "per-stage"]
+TrainRouting = Literal["label", "predicted", "schedule"]
 
 
 @dataclass(frozen=True)
@@ -51,6 +53,10 @@ class DataConfig:
     the simulated suite, docs/TRAINING.md).
     cache_frames_mb: decoded frames are kept in memory up to this size.
     workers: DataLoader worker processes decoding JPEGs (0: in the training process).
+    normalizer: "first" fits the state/action statistics once, on the first data the policy
+        trains on (the pretraining corpus, else stage 1), and keeps them for the whole stream,
+        so the same number means the same state to every layer at every stage; "per-stage"
+        refits them on each stage's data (current tasks + replay), the older behaviour.
     """
 
     chunk: int = 8
@@ -61,8 +67,12 @@ class DataConfig:
     augment_shift: int = 0
     cache_frames_mb: int = 2048
     workers: int = 0
+    normalizer: NormalizerFit = "first"
 
     def __post_init__(self) -> None:
+        if self.normalizer not in get_args(NormalizerFit):
+            choices = ", ".join(get_args(NormalizerFit))
+            raise TrainError(f"data.normalizer must be one of {choices}, got {self.normalizer!r}")
         if self.chunk < 1:
             raise TrainError(f"data.chunk must be >= 1, got {self.chunk}")
         if self.replay_per_task < 0 or self.heldout_per_task < 0:
@@ -80,8 +90,13 @@ class ModelConfig:
     transition_experts: N, the transition expert pool of Eq. (5).
     flow_steps: Euler steps of the flow-matching sampler at inference.
     execution_routing: how inference picks the execution expert: "hard", the argmax of p
-    (Eq. 3), or "soft", the p-weighted sum of all execution experts. Training always routes
-    by the annotated skill.
+    (Eq. 3), or "soft", the p-weighted sum of all execution experts.
+    train_routing: which execution expert a training sample goes through: "label", the
+        annotated skill (teacher forcing); "predicted", the argmax of the skill head's p, as at
+        inference; "schedule", per sample the label with a probability that falls linearly from
+        1 at a stage's first step to 0 at its last (scheduled sampling), else the prediction.
+    detach_skill_probs: stop the flow loss's gradient at p where DETE reads it (W_p p of Eq. 4
+        and soft routing), so that only lambda L_skill trains the skill head.
     """
 
     hidden: int = 128
@@ -94,8 +109,15 @@ class ModelConfig:
     transition_experts: int = 4
     flow_steps: int = 10
     execution_routing: Literal["hard", "soft"] = "hard"
+    train_routing: TrainRouting = "label"
+    detach_skill_probs: bool = False
 
     def __post_init__(self) -> None:
+        if self.train_routing not in get_args(TrainRouting):
+            choices = ", ".join(get_args(TrainRouting))
+            raise TrainError(
+                f"model.train_routing must be one of {choices}, got {self.train_routing!r}"
+            )
         if self.execution_routing not in ("hard", "soft"):
             raise TrainError(
                 f"model.execution_routing must be hard or soft, got {self.execution_routing!r}"
@@ -112,9 +134,13 @@ class OptimConfig:
 
     steps_per_stage: optimiser updates per stage (multitask: this times the number of stages).
     skill_weight: lambda of the objective L = L_flow + lambda L_skill (Sec. 3.5).
-    trainable: after the first stage, train "all" parameters, only the "adapters" and heads, or
-        "adapters+language": those and the learned language encoder, whose words for later
-        tasks' objects are otherwise never trained (docs/RESULTS.md).
+    trainable: after the first stage, train "all" parameters (the default: every method trains
+        the same parameters, as the paper's shared protocol, Sec. 4.1), only the "adapters" and
+        heads, or "adapters+language": those and the learned language encoder. Methods without
+        adapters train everything whatever this says.
+    trunk_lr_scale: after the first stage, the learning rate of every parameter outside the
+        adapters and the skill head is lr times this (1: the same rate; e.g. 0.1 lets the trunk
+        move slowly while new experts learn at the full rate). Applies to every method.
     checkpoint_every: steps between resumable checkpoints inside a stage.
     """
 
@@ -124,7 +150,8 @@ class OptimConfig:
     weight_decay: float = 1e-4
     warmup_steps: int = 100
     skill_weight: float = 0.1
-    trainable: Trainable = "adapters"
+    trainable: Trainable = "all"
+    trunk_lr_scale: float = 1.0
     grad_clip: float = 1.0
     checkpoint_every: int = 250
     log_every: int = 25
@@ -135,6 +162,8 @@ class OptimConfig:
         if self.trainable not in get_args(Trainable):
             choices = ", ".join(get_args(Trainable))
             raise TrainError(f"optim.trainable must be one of {choices}, got {self.trainable!r}")
+        if not 0 <= self.trunk_lr_scale <= 1:
+            raise TrainError(f"optim.trunk_lr_scale must be in [0, 1], got {self.trunk_lr_scale}")
 
 
 @dataclass(frozen=True)

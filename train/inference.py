@@ -117,7 +117,8 @@ class LoadedPolicy:
         instruction: str,
         noise_seed: int = 0,
     ) -> dict[str, np.ndarray | None]:
-        """z, the immediate and horizon action features, alpha per layer, skill probabilities."""
+        """z, the immediate and horizon action features, alpha per layer, the transition
+        branch's normalised contribution per layer (Sec. 4.5), skill probabilities."""
         noise = np.random.default_rng(noise_seed).standard_normal(
             (self.chunk, self.policy.spec.action_dim)
         )
@@ -128,6 +129,9 @@ class LoadedPolicy:
             "action_immediate": hidden[0],
             "action_horizon": hidden.mean(0),
             "alpha": None if f.alpha is None else f.alpha[0].cpu().numpy(),
+            "transition_share": None
+            if f.transition_share is None
+            else f.transition_share[0].cpu().numpy(),
             "skill_probs": None if f.skill_probs is None else f.skill_probs[0].cpu().numpy(),
             "actions": actions,
         }

@@ -68,6 +68,10 @@ class RunDir:
     def offline_metrics(self, stage: int) -> Path:
         return self.root / "offline" / f"stage_{stage:02d}.json"
 
+    def normalizer(self, stage: int) -> Path:
+        """The state/action statistics stage `stage` trained and is evaluated with."""
+        return self.root / "normalizer" / f"stage_{stage:02d}.json"
+
     def completed_stages(self) -> list[int]:
         folder = self.root / "checkpoints"
         if not folder.is_dir():

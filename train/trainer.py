@@ -1,8 +1,9 @@
 """The `sce-train` recipe: learn a task stream stage by stage (paper Sec. 4.1 protocol).
 
 For each stage: read only that stage's episodes (its tasks plus replay), fit the normaliser on
-them, add experts for the skills (or tasks) seen for the first time, train a fixed number of
-updates, save the stage checkpoint and the offline metrics, then hand over to the evaluator.
+the first (`data.normalizer: first`, kept for the whole stream) or on each (`per-stage`), add
+experts for the skills (or tasks) seen for the first time, train a fixed number of updates,
+save the stage checkpoint and the offline metrics, then hand over to the evaluator.
 A kill at any point resumes from `last.pt` with the same result: every batch, noise sample and
 augmentation is a function of (seed, stage, step), and the optimiser state is checkpointed.
 """
@@ -32,6 +33,7 @@ from train.errors import TrainError
 from train.model import PolicySpec, SCEPolicy
 from train.normalize import Normalizer
 from train.offline import offline_metrics
+from train.progress import StageLog
 from train.registry import Registry
 from train.run_dir import Plan, RunDir, atomic_write_text
 from train.shard_reader import Episode, ShardIndex, open_shards, read_episodes
@@ -153,20 +155,49 @@ def _lr(step: int, total: int, warmup: int, base: float) -> float:
     return base * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * progress)))
 
 
-def _trainable(policy: SCEPolicy, config: TrainConfig, stage: int) -> list[torch.nn.Parameter]:
-    trainable = config.optim.trainable
-    keep: set[int] | None = None
-    if trainable != "all" and stage > 0 and policy.spec.adapter != "none":
-        kept = policy.adapter_parameters()
-        if trainable == "adapters+language":
-            kept += list(policy.language.parameters())
-        keep = {id(p) for p in kept}
-    params = []
+@dataclass(frozen=True)
+class ParamGroup:
+    """Parameters that share a learning-rate scale (the trunk may move slower after stage 1)."""
+
+    params: list[torch.nn.Parameter]
+    lr_scale: float
+
+
+def _trainable(policy: SCEPolicy, config: TrainConfig, stage: int) -> list[ParamGroup]:
+    """What this stage updates: the adapters and skill head at the full rate, the trunk (every
+    other parameter) at `trunk_lr_scale` after the first stage, or frozen under
+    `trainable: adapters`. The same rule for every method; one without adapters is all trunk."""
+    optim = config.optim
+    later = stage > 0
+    heads = {id(p) for p in policy.adapter_parameters()}
+    if optim.trainable == "adapters+language":
+        heads |= {id(p) for p in policy.language.parameters()}
+    freeze_trunk = later and optim.trainable != "all" and policy.spec.adapter != "none"
+    trunk_scale = optim.trunk_lr_scale if later else 1.0
+    if trunk_scale == 0:
+        freeze_trunk = True
+    head_params, trunk_params = [], []
     for param in policy.parameters():
-        param.requires_grad_(keep is None or id(param) in keep)
+        is_head = id(param) in heads
+        param.requires_grad_(is_head or not freeze_trunk)
         if param.requires_grad:
-            params.append(param)
-    return params
+            (head_params if is_head else trunk_params).append(param)
+    groups = [ParamGroup(head_params, 1.0), ParamGroup(trunk_params, trunk_scale)]
+    return [g for g in groups if g.params]
+
+
+def _label_route(
+    config: TrainConfig, seed: int, stage: int, step: int, steps: int, batch: int
+) -> np.ndarray | None:
+    """(batch,) True where a sample's execution expert is chosen by its label, False by the skill
+    head's prediction; None for the default all-label routing (model.train_routing)."""
+    routing = config.model.train_routing
+    if routing == "label":
+        return None
+    if routing == "predicted":
+        return np.zeros(batch, dtype=bool)
+    keep_label = 1.0 - step / max(1, steps - 1)  # 1 at the stage's first step, 0 at its last
+    return step_rng(seed, stage, step, "route").uniform(size=batch) < keep_label
 
 
 def _register(state: RunState, episodes: list[Episode], config: TrainConfig) -> None:
@@ -190,15 +221,20 @@ def _train_stage(
     label: str,
 ) -> None:
     config = request.config
-    normalizer = Normalizer.from_episodes(episodes)
+    if state.normalizer is None or config.data.normalizer == "per-stage":
+        state.normalizer = Normalizer.from_episodes(episodes)
+    normalizer = state.normalizer
     _register(state, episodes, config)
-    state.normalizer = normalizer
     policy = state.policy
-    params = _trainable(policy, config, stage)
+    groups = _trainable(policy, config, stage)
+    params = [p for g in groups for p in g.params]
     # foreach: one fused update over all tensors; DETE's many small expert tensors made the
     # per-tensor loop a visible part of a CPU step.
     optimizer = torch.optim.AdamW(
-        params, lr=config.optim.lr, weight_decay=config.optim.weight_decay, foreach=True
+        [{"params": g.params, "lr_scale": g.lr_scale} for g in groups],
+        lr=config.optim.lr,
+        weight_decay=config.optim.weight_decay,
+        foreach=True,
     )
     start = 0
     if request.resume and run.last.exists():
@@ -247,6 +283,7 @@ def _train_stage(
         unit="step",
         disable=not (request.progress and context.main),
     )
+    log = StageLog(label, steps, start) if context.main and not request.progress else None
     policy.train()
     seen = time.perf_counter()
     for step, batch in zip(range(start, steps), batches, strict=False):
@@ -257,13 +294,16 @@ def _train_stage(
         t = rng.uniform(size=config.optim.batch_size).astype(np.float32)
         share = np.arange(context.rank, config.optim.batch_size, context.world)
         batch = batch.to(context.device)
+        rate = _lr(step, steps, config.optim.warmup_steps, config.optim.lr)
         for group in optimizer.param_groups:
-            group["lr"] = _lr(step, steps, config.optim.warmup_steps, config.optim.lr)
+            group["lr"] = rate * group["lr_scale"]
+        route = _label_route(config, config.seed, stage, step, steps, config.optim.batch_size)
         terms = model(
             batch,
             torch.from_numpy(noise[share]).to(context.device),
             torch.from_numpy(t[share]).to(context.device),
             config.optim.skill_weight,
+            None if route is None else torch.from_numpy(route[share]).to(context.device),
         )
         optimizer.zero_grad(set_to_none=True)
         terms["loss"].backward()
@@ -271,6 +311,8 @@ def _train_stage(
         optimizer.step()
         done = step + 1
         bar.update(1)
+        if log is not None:
+            log.step(done, terms["loss"])
         if writer is not None and (done % config.optim.log_every == 0 or done == steps):
             for name, value in terms.items():
                 writer.add_scalar(f"stage_{stage:02d}/{name}", value.item(), done)
@@ -292,6 +334,8 @@ def _train_stage(
                 },
             )
     bar.close()
+    if log is not None:
+        log.finish()
     if writer is not None:
         writer.close()
 
@@ -355,6 +399,7 @@ def _pretrain(request: TrainRequest, context: DistContext, run: RunDir, state: R
     if run.pretrain.exists():
         data = load_checkpoint(run.pretrain, context.device)
         state.policy.load_state_dict(data["model"], strict=False)
+        _carry_normalizer(request.config, state, data.get("normalizer"))
         return
     index = open_shards(request.pretrain_shards)
     overlap = set(index.task_order) & {t for t in open_shards(request.shards).task_order}
@@ -378,6 +423,14 @@ def _pretrain(request: TrainRequest, context: DistContext, run: RunDir, state: R
         )
     context.barrier()
     state.policy.load_state_dict(backbone.state_dict(), strict=False)
+    _carry_normalizer(request.config, state, temp.normalizer.to_json() if temp.normalizer else None)
+
+
+def _carry_normalizer(config: TrainConfig, state: RunState, data: dict[str, Any] | None) -> None:
+    """With fixed statistics the stream keeps the pretraining corpus's: the backbone learned
+    its numbers in those units."""
+    if config.data.normalizer == "first" and data is not None:
+        state.normalizer = Normalizer.from_json(data)
 
 
 def train(request: TrainRequest) -> RunDir:
@@ -433,6 +486,10 @@ def train(request: TrainRequest) -> RunDir:
             # The stage checkpoint marks the stage complete, so everything else comes first: a
             # kill before it redoes the stage's tail from last.pt and rewrites the metrics.
             _write_offline(run, plan, index, state, stage, config)
+            if state.normalizer is not None:
+                atomic_write_text(
+                    run.normalizer(stage.index), json.dumps(state.normalizer.to_json()) + "\n"
+                )
             save_checkpoint(run.stage_checkpoint(stage.index), _payload(state, stage.index, index))
             if run.last.exists():
                 run.last.unlink()

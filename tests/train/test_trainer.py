@@ -6,6 +6,7 @@ import json
 import shutil
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -93,6 +94,7 @@ def test_nothing_from_a_later_stage_is_read_before_its_stage(
 
 def test_normalisation_uses_only_the_stage_data(shards: Path, tmp_path: Path) -> None:
     run = _run(shards, tmp_path / "norm", tiny_config("sequential", steps=2))
+    # fit once, on the first stage's episodes (data.normalizer: first)
     first = torch.load(run.stage_checkpoint(0), weights_only=True)["normalizer"]
     plan = Plan.load(run.plan)
     index = shard_reader.open_shards(shards)
@@ -264,3 +266,55 @@ def test_what_trains_after_the_first_stage(trainable: str, shards: Path, tmp_pat
     language_moved = any(not torch.equal(first[k], second[k]) for k in language)
     assert language_moved == (trainable != "adapters")
     assert any(not torch.equal(first[k], second[k]) for k in first if k.startswith("adapters."))
+
+
+def test_fixed_statistics_are_bit_identical_across_stages(shards: Path, tmp_path: Path) -> None:
+    run = _run(shards, tmp_path / "fixed", tiny_config("er", steps=2))
+    stats = [torch.load(run.stage_checkpoint(s), weights_only=True)["normalizer"] for s in range(3)]
+    assert stats[0] == stats[1] == stats[2]
+    stored = [run.normalizer(s).read_text() for s in range(3)]  # the run keeps them too
+    assert stored[0] == stored[1] == stored[2]
+    assert json.loads(stored[0]) == stats[0]
+    refit = _run(
+        shards, tmp_path / "refit", replace(tiny_config("er", steps=2), data=_per_stage_data())
+    )
+    again = [torch.load(refit.stage_checkpoint(s), weights_only=True)["normalizer"] for s in (0, 1)]
+    assert again[0] == stats[0] and again[1] != again[0]  # refit on stage 2's data + replay
+
+
+def _per_stage_data() -> object:
+    data = tiny_config().data
+    return replace(data, normalizer="per-stage")
+
+
+def test_every_method_trains_the_same_parameters_by_default() -> None:
+    from train.model import PolicySpec, SCEPolicy
+    from train.trainer import _trainable
+
+    for method in METHODS:
+        config = replace(tiny_config(method), optim=replace(tiny_config().optim, trainable="all"))
+        assert config.optim.trainable == TrainConfig().optim.trainable  # "all" is the default
+        policy = SCEPolicy(PolicySpec.for_method(config, ("agentview",), 16, 15, 7))
+        policy.grow(skills=3, tasks=2)
+        groups = _trainable(policy, config, stage=2)
+        trained = {id(p) for g in groups for p in g.params}
+        assert trained == {id(p) for p in policy.parameters()}, method
+        assert {g.lr_scale for g in groups} == {1.0}, method
+
+
+def test_trunk_lr_scale_slows_only_the_trunk_after_the_first_stage() -> None:
+    from train.model import PolicySpec, SCEPolicy
+    from train.trainer import _trainable
+
+    config = tiny_config("sce", trunk_lr_scale=0.1)
+    policy = SCEPolicy(PolicySpec.for_method(config, ("agentview",), 16, 15, 7))
+    policy.grow(skills=3)
+    assert [g.lr_scale for g in _trainable(policy, config, stage=0)] == [1.0, 1.0]
+    head, trunk = _trainable(policy, config, stage=1)
+    assert (head.lr_scale, trunk.lr_scale) == (1.0, 0.1)
+    assert {id(p) for p in head.params} == {id(p) for p in policy.adapter_parameters()}
+    assert {id(p) for p in trunk.params} == {id(p) for p in policy.vision.parameters()} | {
+        id(p)
+        for name, p in policy.named_parameters()
+        if not name.startswith(("adapters.", "skill_head.", "vision."))
+    }

@@ -62,24 +62,40 @@ class DETE(nn.Module):
         return self.execution.grow(count) + self.w_p.grow(count)
 
     def forward(
-        self, y: torch.Tensor, c: torch.Tensor, p: torch.Tensor, route: torch.Tensor | None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
+        self,
+        y: torch.Tensor,
+        c: torch.Tensor,
+        p: torch.Tensor,
+        route: torch.Tensor | None,
+        measure: bool = False,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
         """y (B, T, d) block input; c (B, cond); p (B, K); route (B,) the execution expert,
         or None for the p-weighted mixture of all of them (soft routing).
 
-        Returns Delta y (B, T, d) and alpha (B,).
+        Returns Delta y (B, T, d), alpha (B,) and, with `measure`, the transition branch's
+        normalised contribution (B,) of Sec. 4.5,
+        (1 - alpha) |Delta y_tr| / (alpha |Delta y_exe| + (1 - alpha) |Delta y_tr|),
+        with |.| the norm over the block's tokens and channels (1 without an execution branch,
+        0 without a transition branch).
         """
         h = self.router(c) + self.w_p(p)  # Eq. (4)
         alpha = torch.sigmoid(self.w_alpha(h)).squeeze(-1)  # Eq. (6)
         if not self.use_transition:
-            return self._execution(y, p, route), torch.ones_like(alpha)
+            share = torch.zeros_like(alpha) if measure else None
+            return self._execution(y, p, route), torch.ones_like(alpha), share
         u = torch.softmax(self.w_u(h), dim=-1)  # Eq. (5)
         delta_tr = self.transition.mixture(y, u)
         if not self.use_execution:
-            return delta_tr, torch.zeros_like(alpha)
+            share = torch.ones_like(alpha) if measure else None
+            return delta_tr, torch.zeros_like(alpha), share
         delta_exe = self._execution(y, p, route)
         a = alpha[:, None, None]
-        return a * delta_exe + (1 - a) * delta_tr, alpha  # Eq. (6)
+        share = None
+        if measure:
+            tr = (1 - alpha) * delta_tr.flatten(1).norm(dim=-1)
+            exe = alpha * delta_exe.flatten(1).norm(dim=-1)
+            share = tr / (tr + exe).clamp(min=1e-12)
+        return a * delta_exe + (1 - a) * delta_tr, alpha, share  # Eq. (6)
 
     def _execution(
         self, y: torch.Tensor, p: torch.Tensor, route: torch.Tensor | None

@@ -53,6 +53,9 @@ class Features:
     hidden: torch.Tensor  # (B, H, hidden) last decoder hidden state at the action positions
     alpha: torch.Tensor | None  # (B, layers) DETE fusion coefficients
     skill_probs: torch.Tensor | None  # (B, K)
+    # (B, layers) the transition branch's normalised contribution (Sec. 4.5):
+    # (1 - alpha) |dy_tr| / (alpha |dy_exe| + (1 - alpha) |dy_tr|)
+    transition_share: torch.Tensor | None = None
 
 
 class SCEPolicy(nn.Module):
@@ -145,39 +148,62 @@ class SCEPolicy(nn.Module):
         t: torch.Tensor,
         probs: torch.Tensor | None,
         route: torch.Tensor | None,
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
-        """Velocity (B, H, A), last hidden state at the action positions, alphas (B, L)."""
+        measure: bool = False,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
+        """Velocity (B, H, A), last hidden state at the action positions, alphas (B, L) and,
+        with `measure`, the transition branch's share (B, L) (Sec. 4.5)."""
         c = torch.cat([z, e], dim=-1)
+        if probs is not None and self.spec.model.detach_skill_probs:
+            probs = probs.detach()  # only lambda L_skill trains the head (model.detach_skill_probs)
         y = self.decoder.tokens(z, e, x_t, t)
         alphas: list[torch.Tensor] = []
+        shares: list[torch.Tensor] = []
         for index, block in enumerate(self.decoder.blocks):
             out = block(y)
             if self.spec.adapter == "dete":
                 assert probs is not None
-                delta, alpha = self.adapters[index](y, c, probs, route)
+                delta, alpha, share = self.adapters[index](y, c, probs, route, measure)
                 alphas.append(alpha)
+                if share is not None:
+                    shares.append(share)
                 out = out + delta
             elif self.spec.adapter == "task-moe":
                 assert route is not None
                 out = out + self.adapters[index](y, route)
             y = out
         hidden = self.decoder.norm(y[:, 2:])
-        return self.decoder.out(hidden), hidden, torch.stack(alphas, -1) if alphas else None
+        return (
+            self.decoder.out(hidden),
+            hidden,
+            torch.stack(alphas, -1) if alphas else None,
+            torch.stack(shares, -1) if shares else None,
+        )
 
     def loss(
-        self, batch: Batch, noise: torch.Tensor, t: torch.Tensor, skill_weight: float
+        self,
+        batch: Batch,
+        noise: torch.Tensor,
+        t: torch.Tensor,
+        skill_weight: float,
+        label_route: torch.Tensor | None = None,
     ) -> dict[str, torch.Tensor]:
-        """L = L_flow + lambda L_skill (Sec. 3.5); noise and t come from the caller's RNG."""
+        """L = L_flow + lambda L_skill (Sec. 3.5); noise and t come from the caller's RNG.
+
+        label_route: (B,) bool, True where the sample's execution expert is its annotated skill
+        and False where it is the skill head's argmax (model.train_routing); None: all labels.
+        """
         z, e = self.condition(batch.images, batch.state, batch.instructions)
         logits = self.skill_logits(z, e)
         probs = torch.softmax(logits, dim=-1) if logits is not None else None
-        # Execution experts are trained on the annotated skill (teacher forcing); at inference
-        # the argmax of p routes (Eq. 3), so the skill head's accuracy matters there.
+        # By default execution experts are trained on the annotated skill (teacher forcing); at
+        # inference the argmax of p routes (Eq. 3), so the skill head's accuracy matters there.
         route = batch.task if self.spec.adapter == "task-moe" else batch.skill
+        if label_route is not None and probs is not None:
+            route = torch.where(label_route, batch.skill, probs.argmax(-1))
         tt = t[:, None, None]
         x_t = (1 - tt) * noise + tt * batch.actions  # linear path from noise (t=0) to data (t=1)
         target = batch.actions - noise
-        pred, _, _ = self.velocity(z, e, x_t, t, probs, route)
+        pred, _, _, _ = self.velocity(z, e, x_t, t, probs, route)
         per_step = ((pred - target) ** 2).mean(-1)
         # Each sample weighs the same (its masked mean), so the mean over a batch split across
         # DDP ranks equals the mean over the whole batch.
@@ -192,10 +218,7 @@ class SCEPolicy(nn.Module):
         terms["loss"] = total
         return terms
 
-    def forward(
-        self, batch: Batch, noise: torch.Tensor, t: torch.Tensor, skill_weight: float
-    ) -> dict[str, torch.Tensor]:
-        return self.loss(batch, noise, t, skill_weight)  # what DistributedDataParallel calls
+    forward = loss  # what DistributedDataParallel calls
 
     @torch.no_grad()
     def sample(
@@ -232,9 +255,13 @@ class SCEPolicy(nn.Module):
             route = skill  # probs exist only with a skill head, so never for task-moe
         x = noise
         hidden = torch.empty(0)
-        alphas = None
+        alphas = shares = None
         for i in range(steps):
             t = torch.full((x.shape[0],), i / steps, device=x.device)
-            v, hidden, alphas = self.velocity(z, e, x, t, probs, route)
+            # alpha and the branch shares are reported at the last Euler step, nearest the data
+            last = i == steps - 1
+            v, hidden, alphas, shares = self.velocity(z, e, x, t, probs, route, measure=last)
             x = x + v / steps
-        return x, Features(z=z, hidden=hidden, alpha=alphas, skill_probs=predicted)
+        return x, Features(
+            z=z, hidden=hidden, alpha=alphas, skill_probs=predicted, transition_share=shares
+        )

@@ -51,10 +51,7 @@ def test_transition_mixture_is_the_weighted_sum_of_every_expert() -> None:
 
 
 def test_old_skill_expert_output_unchanged_by_growth() -> None:
-    torch.manual_seed(0)
-    layer = DETE(DIM, COND, RANK, transition_experts=2, skills=3)
-    for param in layer.parameters():
-        torch.nn.init.normal_(param, std=0.3)
+    layer = _trained_dete()
     y = torch.randn(6, 5, DIM)
     route = torch.tensor([0, 1, 2, 1, 0, 2])
     before = layer.execution.routed(y, route).clone()
@@ -62,6 +59,14 @@ def test_old_skill_expert_output_unchanged_by_growth() -> None:
     assert layer.execution.size == 7
     after = layer.execution.routed(y, route)
     assert torch.equal(before, after)
+
+
+def _trained_dete() -> DETE:
+    torch.manual_seed(0)
+    layer = DETE(DIM, COND, RANK, transition_experts=2, skills=3)
+    for param in layer.parameters():  # trained-looking weights (the up projections start at 0)
+        torch.nn.init.normal_(param, std=0.3)
+    return layer
 
 
 def _policy(method: str, skills: int = 3, tasks: int = 2) -> SCEPolicy:
@@ -108,10 +113,10 @@ def test_execution_only_policy_output_unchanged_for_old_skills_after_growth() ->
     z, e, x, t = _inputs()
     route = torch.tensor([0, 2, 1, 0])
     probs = torch.softmax(policy.skill_logits(z, e), -1)  # type: ignore[arg-type]
-    before, _, _ = policy.velocity(z, e, x, t, probs, route)
+    before, _, _, _ = policy.velocity(z, e, x, t, probs, route)
     policy.grow(skills=3)
     probs = torch.softmax(policy.skill_logits(z, e), -1)  # type: ignore[arg-type]
-    after, _, _ = policy.velocity(z, e, x, t, probs, route)
+    after, _, _, _ = policy.velocity(z, e, x, t, probs, route)
     assert torch.equal(before, after)
 
 
@@ -139,7 +144,7 @@ def test_alpha_is_a_probability_and_the_ablations_fix_it() -> None:
     for method, expected in (("sce", None), ("sce-no-teb", 1.0), ("sce-no-eeb", 0.0)):
         policy = _policy(method)
         probs = torch.softmax(policy.skill_logits(z, e), -1)  # type: ignore[arg-type]
-        _, hidden, alpha = policy.velocity(z, e, x, t, probs, route)
+        _, hidden, alpha, _ = policy.velocity(z, e, x, t, probs, route)
         assert alpha is not None and alpha.shape == (4, 2)
         assert hidden.shape == (4, 4, 16)
         if expected is None:
@@ -160,8 +165,8 @@ def test_task_moe_routes_by_task_and_has_dete_sized_adapters() -> None:
     moe, sce = _policy("task-moe"), _policy("sce")
     assert moe.adapters[0].experts.bottleneck == sce.adapters[0].execution.bottleneck
     z, e, x, t = _inputs()
-    a, _, _ = moe.velocity(z, e, x, t, None, torch.tensor([0, 0, 0, 0]))
-    b, _, _ = moe.velocity(z, e, x, t, None, torch.tensor([1, 1, 1, 1]))
+    a, _, _, _ = moe.velocity(z, e, x, t, None, torch.tensor([0, 0, 0, 0]))
+    b, _, _, _ = moe.velocity(z, e, x, t, None, torch.tensor([1, 1, 1, 1]))
     assert not torch.allclose(a, b)
 
 
@@ -173,17 +178,14 @@ def test_plain_methods_have_no_adapters(method: str) -> None:
 
 
 def test_soft_execution_routing_is_the_probability_weighted_sum_of_experts() -> None:
-    torch.manual_seed(0)
-    layer = DETE(DIM, COND, RANK, transition_experts=2, skills=3)
-    for param in layer.parameters():
-        torch.nn.init.normal_(param, std=0.3)
+    layer = _trained_dete()
     y, c = torch.randn(4, 5, DIM), torch.randn(4, COND)
     one_hot = F.one_hot(torch.tensor([0, 2, 1, 2]), 3).float()
-    hard, _ = layer(y, c, one_hot, torch.tensor([0, 2, 1, 2]))
-    soft, _ = layer(y, c, one_hot, None)
+    hard, _, _ = layer(y, c, one_hot, torch.tensor([0, 2, 1, 2]))
+    soft, _, _ = layer(y, c, one_hot, None)
     torch.testing.assert_close(soft, hard)  # a certain skill head routes as hard routing does
     p = torch.softmax(torch.randn(4, 3), -1)
-    mixed, alpha = layer(y, c, p, None)
+    mixed, alpha, _ = layer(y, c, p, None)
     h = layer.router(c) + layer.w_p(p)
     u = torch.softmax(layer.w_u(h), -1)
     a = alpha[:, None, None]
@@ -225,3 +227,95 @@ def test_a_given_skill_replaces_the_heads_prediction_and_keeps_its_p() -> None:
 def test_execution_routing_is_validated() -> None:
     with pytest.raises(Exception, match="execution_routing"):
         ModelConfig(execution_routing="argmax")  # type: ignore[arg-type]
+
+
+def _routing_batch(skill: list[int]) -> object:
+    from train.model import Batch
+
+    n = len(skill)
+    torch.manual_seed(1)
+    return Batch(
+        images=torch.rand(n, 1, 3, 16, 16), state=torch.randn(n, 15), instructions=["lift"] * n,
+        actions=torch.randn(n, 4, 7), mask=torch.ones(n, 4),
+        skill=torch.tensor(skill), task=torch.zeros(n, dtype=torch.long),
+    )
+
+
+def _experts_trained(
+    policy: SCEPolicy, batch: object, label_route: torch.Tensor | None
+) -> set[int]:
+    """Execution experts of the first block that the flow loss sends gradient to."""
+    policy.zero_grad()
+    policy.loss(batch, torch.randn(4, 4, 7), torch.rand(4), 0.0, label_route)[  # type: ignore[arg-type]
+        "loss"
+    ].backward()
+    grad = policy.adapters[0].execution.up_bias[0].grad
+    assert grad is not None
+    return {k for k in range(grad.shape[0]) if grad[k].abs().sum() > 0}
+
+
+def test_each_training_route_sends_a_sample_to_the_expert_it_names() -> None:
+    policy = _policy("sce")
+    batch = _routing_batch([0, 0, 0, 0])
+    z, e = policy.condition(batch.images, batch.state, batch.instructions)  # type: ignore[attr-defined]
+    predicted = set(policy.skill_logits(z, e).argmax(-1).tolist())  # type: ignore[union-attr]
+    assert _experts_trained(policy, batch, None) == {0}  # "label": teacher forcing
+    assert _experts_trained(policy, batch, torch.ones(4, dtype=torch.bool)) == {0}
+    assert _experts_trained(policy, batch, torch.zeros(4, dtype=torch.bool)) == predicted
+    mixed = torch.tensor([True, True, False, False])
+    first_two = set(policy.skill_logits(z, e)[2:].argmax(-1).tolist())  # type: ignore[index,union-attr]
+    assert _experts_trained(policy, batch, mixed) == {0} | first_two
+
+
+def test_training_route_options_choose_label_prediction_or_a_schedule() -> None:
+    import numpy as np
+
+    from train.trainer import _label_route
+
+    def config(routing: str) -> TrainConfig:
+        model = dataclasses.replace(TrainConfig().model, train_routing=routing)  # type: ignore[arg-type]
+        return dataclasses.replace(TrainConfig(), model=model)
+
+    assert _label_route(config("label"), 0, 1, 5, 100, 8) is None
+    assert not _label_route(config("predicted"), 0, 1, 5, 100, 8).any()  # type: ignore[union-attr]
+    schedule = config("schedule")
+    assert _label_route(schedule, 0, 1, 0, 100, 512).all()  # type: ignore[union-attr]
+    assert not _label_route(schedule, 0, 1, 99, 100, 512).any()  # type: ignore[union-attr]
+    half = _label_route(schedule, 0, 1, 50, 101, 4000)
+    assert half is not None and abs(half.mean() - 0.5) < 0.03
+    again = _label_route(schedule, 0, 1, 50, 101, 4000)
+    assert np.array_equal(half, again)  # a function of (seed, stage, step): resumes exactly
+
+
+@pytest.mark.parametrize("detach", [False, True])
+def test_detached_skill_probs_keep_the_flow_loss_out_of_the_skill_head(detach: bool) -> None:
+    policy = _policy("sce")
+    policy.spec = dataclasses.replace(
+        policy.spec, model=dataclasses.replace(policy.spec.model, detach_skill_probs=detach)
+    )
+    for adapter in policy.adapters:  # W_p nonzero, so p reaches the decoder's output
+        for param in adapter.w_p.parameters():
+            torch.nn.init.normal_(param, std=0.5)
+    batch = _routing_batch([0, 1, 2, 0])
+    policy.zero_grad()
+    policy.loss(batch, torch.randn(4, 4, 7), torch.rand(4), 0.0)["loss"].backward()  # type: ignore[arg-type]
+    assert policy.skill_head is not None
+    grads = [p.grad for p in policy.skill_head.parameters()]
+    reached = any(g is not None and g.abs().sum() > 0 for g in grads)
+    assert reached == (not detach)
+
+
+def test_transition_share_is_the_normalised_contribution_of_the_transition_branch() -> None:
+    layer = _trained_dete()
+    y, c = torch.randn(4, 5, DIM), torch.randn(4, COND)
+    p = torch.softmax(torch.randn(4, 3), -1)
+    route = torch.tensor([0, 2, 1, 2])
+    _, alpha, share = layer(y, c, p, route, measure=True)
+    h = layer.router(c) + layer.w_p(p)
+    tr = layer.transition.mixture(y, torch.softmax(layer.w_u(h), -1))
+    exe = layer.execution.routed(y, route)
+    for b in range(4):  # Sec. 4.5: (1-a)|dy_tr| / (a|dy_exe| + (1-a)|dy_tr|)
+        a = alpha[b]
+        expected = (1 - a) * tr[b].norm() / (a * exe[b].norm() + (1 - a) * tr[b].norm())
+        torch.testing.assert_close(share[b], expected)  # type: ignore[index]
+    assert layer(y, c, p, route)[2] is None  # measured only when asked (not in training)
