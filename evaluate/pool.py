@@ -21,7 +21,7 @@ import numpy as np
 from evaluate.errors import EvaluateError
 from evaluate.policy import ChunkPolicy
 from evaluate.rollout import run_episode
-from evaluate.threads import set_torch_threads, torch_threads
+from evaluate.threads import plan_processes, set_torch_threads, torch_threads
 from sim.env import SimEnv
 from sim.errors import SimError
 from sim.observation import state_mode_of
@@ -188,10 +188,13 @@ def run_jobs(
 
     build: a picklable callable returning the policy (e.g. `PolicyFactory`); policy: an already
     loaded policy to use instead when running in this process (workers <= 1); threads: torch
-    threads per process while the policy runs (None: torch's default), see `evaluate.threads`.
+    threads per process while the policy runs (None: the caller's count in this process, a
+    share of the cores in workers). Workers x threads stay within the usable cores
+    (`evaluate.threads.plan_processes`).
     """
     if not jobs:
         return
+    workers, threads = plan_processes(workers, threads)
     if workers <= 1 or len(jobs) == 1:
         worker = Worker(policy if policy is not None else build())
         try:

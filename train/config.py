@@ -168,7 +168,12 @@ class OptimConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """The resolved settings of a run (saved as RUN_DIR/config.yaml)."""
+    """The resolved settings of a run (saved as RUN_DIR/config.yaml).
+
+    threads: torch intra-op threads per training process. None (the default) takes the cores
+    that are idle when training starts, less the DataLoader workers (`train.cores`); a number is
+    capped at the cores the process may use.
+    """
 
     method: Method = "sce"
     seed: int = 0

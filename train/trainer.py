@@ -436,8 +436,14 @@ def _carry_normalizer(config: TrainConfig, state: RunState, data: dict[str, Any]
 def train(request: TrainRequest) -> RunDir:
     """Run (or resume, or continue) a whole stream; returns the run directory."""
     context = init_distributed(request.config.device)
-    if request.config.threads:
-        torch.set_num_threads(request.config.threads)
+    # threads None: the cores idle now, shared with DataLoader workers and ranks (train.cores)
+    from train.cores import local_ranks, training_threads
+
+    torch.set_num_threads(
+        training_threads(
+            request.config.threads, request.config.data.workers, local_ranks(context.world)
+        )
+    )
     torch.set_flush_denormal(True)  # denormals slowed CPU training ~2x in measurements here
     run, plan, index = _prepare_run(request, context)
     config = request.config
