@@ -16,7 +16,7 @@ import numpy as np
 
 QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
 QUANTILE_KEYS = tuple(f"q{round(q * 100):02d}" for q in QUANTILES)
-IMAGE_SAMPLES = 64  # frames per episode whose pixels enter a camera's stats
+IMAGE_SAMPLES = 16  # frames per episode whose pixels enter a camera's stats
 
 Stats = dict[str, np.ndarray]
 
@@ -38,18 +38,26 @@ def vector_stats(values: np.ndarray) -> Stats:
 
 
 def image_stats(frames: np.ndarray) -> Stats:
-    """Per-channel stats of uint8 (T, H, W, 3) frames scaled to [0, 1], each (3, 1, 1)."""
+    """Per-channel stats of uint8 (T, H, W, 3) frames scaled to [0, 1], each (3, 1, 1).
+
+    From at most IMAGE_SAMPLES frames spread over the episode, in integer sums (exact, and
+    several times faster than float arrays of every pixel).
+    """
     step = max(1, -(-frames.shape[0] // IMAGE_SAMPLES))
-    pixels = frames[::step].reshape(-1, 3).astype(np.float64) / 255.0
+    pixels = frames[::step].reshape(-1, 3)
+    n = pixels.shape[0]
+    wide = pixels.astype(np.int64)
+    mean = wide.sum(axis=0) / n
+    square = np.einsum("ij,ij->j", wide, wide) / n
 
     def shaped(values: np.ndarray) -> np.ndarray:
-        return values.reshape(3, 1, 1)
+        return (np.asarray(values, dtype=np.float64) / 255.0).reshape(3, 1, 1)
 
     return {
         "min": shaped(pixels.min(axis=0)),
         "max": shaped(pixels.max(axis=0)),
-        "mean": shaped(pixels.mean(axis=0)),
-        "std": shaped(pixels.std(axis=0)),
+        "mean": shaped(mean),
+        "std": shaped(np.sqrt(np.maximum(square - mean**2, 0.0))),
         "count": np.array([frames.shape[0]]),
     }
 
