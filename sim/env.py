@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from sim.errors import SimError
+from sim.model_xml import portable_xml
 from sim.observation import CAMERAS, STATE_MODES, Observation, from_robosuite, object_state
 from sim.render import RenderMode, RenderSettings, apply_render_settings, make_context_current
 from sim.tasks import TaskSpec, get_task
@@ -173,8 +174,10 @@ class SimEnv:
         return self._observe(self.raw._get_observations(force_update=True))
 
     def model_xml(self) -> str:
-        """The compiled model's MJCF, for recorders that store it beside the states."""
-        return str(self.raw.model.get_xml())
+        """The compiled model's MJCF, for recorders that store it beside the states; asset
+        paths are relative to their package (`sim.model_xml.portable_xml`), so the bytes do
+        not depend on the install path."""
+        return portable_xml(str(self.raw.model.get_xml()))
 
     def close(self) -> None:
         self.raw.close()

@@ -31,6 +31,7 @@ from sim.libero.dataset import LiberoFileHeader, libero_dataset, read_settings
 from sim.libero.env import LiberoEnv, bddl_path, make_libero_env
 from sim.libero.experts import EXPERT_TASKS, make_libero_expert
 from sim.libero.suites import INIT_STATES_PER_TASK, LiberoTaskSpec, get_libero_task, suite_tasks
+from sim.model_xml import portable_path
 from sim.observation import CAMERAS
 from sim.record import record_episode
 from sim.render import RenderMode
@@ -114,7 +115,7 @@ def _header(env: LiberoEnv, config: LiberoRecordConfig) -> LiberoFileHeader:
     env_kwargs = {
         "robots": ["Panda"],
         "controller_configs": load_controller_config(default_controller="OSC_POSE"),
-        "bddl_file_name": str(bddl),
+        "bddl_file_name": portable_path(str(bddl)),  # libero/...: the same on every install
         "has_renderer": False,
         "has_offscreen_renderer": True,
         "ignore_done": True,
@@ -129,7 +130,7 @@ def _header(env: LiberoEnv, config: LiberoRecordConfig) -> LiberoFileHeader:
     return LiberoFileHeader(
         task=env.task.id,
         env_name=env.task.env_name,
-        bddl_file=str(bddl),
+        bddl_file=portable_path(str(bddl)),
         bddl_content=bddl.read_text(encoding="utf-8"),
         problem_info=dict(get_problem_info(str(bddl))),
         env_kwargs=env_kwargs,
