@@ -20,7 +20,7 @@ from annotate.errors import AnnotateError
 from annotate.inputs import Skipped, iter_demos
 from annotate.pipeline import RunSummary
 from annotate.readers import get_reader
-from annotate.readers.base import Inspection, ReadOptions
+from annotate.readers.base import Inspection, Reader, ReadOptions
 from annotate.readers.detect import FORMATS, detect, iter_inputs
 from annotate.topic_map import load_topic_map
 from skillbase import SkillBaseError
@@ -75,6 +75,12 @@ SalvageOption = Annotated[
 FilterKeyOption = Annotated[
     str | None, typer.Option(help="robomimic HDF5: read only the demos of mask/<KEY>.")
 ]
+DeriveActionsOption = Annotated[
+    bool, typer.Option(help="Bags and MCAP without an action stream: derive each frame's "
+                       "action from the next end-effector pose (OSC_POSE deltas: 0.05 m, "
+                       "0.5 rad per unit) and the gripper opening (-1 open, +1 close); the "
+                       "manifest marks such episodes \"action\": \"derived\".")
+]
 
 
 def _fail(error: Exception) -> None:
@@ -89,6 +95,7 @@ def _options(
     staleness: float,
     salvage: bool,
     filter_key: str | None,
+    derive_actions: bool = False,
 ) -> ReadOptions:
     load_topic_map(topic_map)  # fail early, in one line, on a bad topic map
     if sync_rate is not None and sync_rate <= 0:
@@ -102,6 +109,7 @@ def _options(
         typestore=typestore,
         salvage=salvage,
         filter_key=filter_key,
+        derive_actions=derive_actions,
     )
 
 
@@ -137,9 +145,23 @@ def inspect_command(
         for root in paths:
             for path in iter_inputs(root):
                 reader = get_reader(fmt or detect(path))
-                typer.echo(format_inspection(reader.inspect(path, options)))
+                report = reader.inspect(path, options)
+                typer.echo(format_inspection(report))
+                if not report.missing:
+                    typer.echo(f"  {_first_episode_gripper(reader, path, options)}")
     except AnnotateError as error:
         _fail(error)
+
+
+def _first_episode_gripper(reader: Reader, path: Path, options: ReadOptions) -> str:
+    """Which signal times the first episode's gripper boundaries, or why it cannot be said."""
+    from annotate.segment import describe_gripper
+
+    try:
+        demo = next(iter(reader.episodes(path, options)), None)
+    except AnnotateError as error:
+        return f"first episode: not read ({error})"
+    return "first episode: " + (describe_gripper(demo) if demo else "no episodes")
 
 
 @app.command("check")
@@ -152,6 +174,7 @@ def check_command(
     staleness: StalenessOption = 0.15,
     salvage: SalvageOption = False,
     filter_key: FilterKeyOption = None,
+    derive_actions: DeriveActionsOption = False,
     skip_bad: Annotated[
         bool, typer.Option(help="Record unreadable inputs with their reason and go on.")
     ] = False,
@@ -165,7 +188,9 @@ def check_command(
     skipped: list[Skipped] = []
     episodes: list[dict[str, object]] = []
     try:
-        options = _options(topic_map, typestore, sync_rate, staleness, salvage, filter_key)
+        options = _options(
+            topic_map, typestore, sync_rate, staleness, salvage, filter_key, derive_actions
+        )
         stream = iter_demos(demos, options, fmt, skip_bad, on_skip=skipped.append)
         for demo in tqdm(stream, desc="check", unit="episode"):
             episodes.append(
@@ -326,6 +351,7 @@ def run_command(
         bool | None, typer.Option(help="Read the complete chunks of truncated MCAP files.")
     ] = None,
     filter_key: FilterKeyOption = None,
+    derive_actions: DeriveActionsOption = False,
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
 ) -> None:
     """Annotate DEMOS into skill-annotated Parquet shards in OUT (appending when OUT exists)."""
@@ -341,6 +367,7 @@ def run_command(
                 "read": {
                     "topic_map": topic_map, "typestore": typestore, "sync_rate": sync_rate,
                     "staleness": staleness, "salvage": salvage, "filter_key": filter_key,
+                    "derive_actions": derive_actions or None,
                 },
                 "grounding": {
                     "grounder": grounder, "base_url": base_url, "model": model,

@@ -4,7 +4,7 @@ The YAML file (`--config`) has one section per stage; CLI flags override single 
 
 ```yaml
 read: {staleness: 0.15, typestore: ros2_humble}
-segment: {min_segment: 3}
+segment: {min_segment_seconds: 0.15}
 grounding: {grounder: openai, base_url: http://127.0.0.1:8000/v1, cache_dir: .cache/vlm}
 pipeline: {workers: 2, flush_every: 64, jpeg_quality: 90}
 match: {embedder_path: models/minilm, threshold: 0.85}

@@ -40,7 +40,7 @@ class Demo:
     eef_pos float32 (T, 3) m; eef_quat float32 (T, 4) xyzw; gripper float32 (T,) opening in
     [0, 1], 1 = open; joints float32 (T, J) rad or None; actions float32 (T, A) as recorded;
     objects float32 (T, K) the recorded object observation or None, its columns named by
-    object_names.
+    object_names. action_source: "recorded", or "derived" from the poses (`annotate.derive`).
     """
 
     episode_id: str
@@ -57,6 +57,7 @@ class Demo:
     sync: SyncReport = field(default_factory=SyncReport)
     objects: np.ndarray | None = None
     object_names: tuple[str, ...] = ()
+    action_source: str = "recorded"
 
     @property
     def length(self) -> int:

@@ -10,6 +10,7 @@ point loses at most the episodes since the last flush, and `--resume` redoes exa
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import json
 import os
@@ -28,6 +29,7 @@ from annotate.errors import AnnotateError
 from annotate.executor import ordered_map
 from annotate.grounding import KnownSkill, get_grounder, ground_all
 from annotate.manifest import MANIFEST, Manifest, load_manifest, save_manifest
+from annotate.merging import merge_same_skill
 from annotate.prepare import PreparedEpisode, prepare_input
 from annotate.preview import write_preview
 from annotate.readers.detect import iter_inputs
@@ -54,7 +56,10 @@ class RunSummary:
     run: str
     episodes: int = 0
     frames: int = 0
-    segments: int = 0
+    segments: int = 0  # in the shards, after merging adjacent segments of one skill
+    phase1_segments: int = 0  # as Phase 1 cut them
+    gripper_sources: dict[str, int] = field(default_factory=dict)  # source -> episodes
+    sync_warnings: dict[str, int] = field(default_factory=dict)  # input path -> warnings
     demo_seconds: float = 0.0  # the episodes' duration (span plus one frame period)
     skills_added: int = 0
     skills_reused: int = 0
@@ -164,10 +169,11 @@ class _Run:
             )
         return layout
 
-    def add(self, episode: PreparedEpisode) -> list[tuple[int, str]]:
+    def add(self, episode: PreparedEpisode) -> PreparedEpisode:
         """Ground the episode's segments (stream order), assign skills, buffer its rows.
 
-        Returns the (skill id, skill name) of each segment.
+        Returns the episode as the shards hold it: adjacent segments grounded to the same skill
+        merged (`annotate.merging`), its `skills` the (skill id, skill name) of each segment.
         """
         self.layout_for(episode)
         known = {s.id: KnownSkill(s.id, s.name, s.description) for s in self.session.skills
@@ -187,6 +193,9 @@ class _Run:
             else:
                 self.summary.skills_reused += 1
             assigned.append((assignment.skill.id, assignment.skill.name))
+        phase1 = len(episode.segments)
+        segments, skills = merge_same_skill(episode.segments, assigned)
+        episode = dataclasses.replace(episode, segments=segments, skills=skills)
         task_index = self.manifest.task_index(episode.task)
         index = len(self.manifest.episodes) + len(self.entries)
         rows = EpisodeRows(
@@ -199,8 +208,8 @@ class _Run:
             state=episode.state,
             action=episode.action,
             images=episode.images,
-            segments=episode.segments,
-            skills=assigned,
+            segments=segments,
+            skills=skills,
         )
         self.pending.setdefault(episode.task, []).append(rows)
         self.entries.append(
@@ -211,8 +220,11 @@ class _Run:
                 "task_index": task_index,
                 "instruction": episode.instruction,
                 "frames": episode.length,
-                "segments": len(episode.segments),
-                "skills": [skill_id for skill_id, _ in assigned],
+                "segments": len(segments),
+                "phase1_segments": phase1,
+                "skills": [skill_id for skill_id, _ in skills],
+                "gripper_source": episode.gripper_source,
+                "action": episode.action_source,
                 "source": {
                     "path": episode.source.path,
                     "format": episode.source.format,
@@ -220,17 +232,25 @@ class _Run:
                     "key": episode.source.key,
                 },
                 "dropped_frames": dict(episode.sync.dropped),
+                "sync_warnings": list(episode.sync.warnings),
                 "run": self.run_id,
             }
         )
         self.summary.episodes += 1
         self.summary.frames += episode.length
         self.summary.demo_seconds += _duration(episode.timestamps)
-        self.summary.segments += len(episode.segments)
-        self.summary.sequences.setdefault(episode.task, [name for _, name in assigned])
+        self.summary.segments += len(segments)
+        self.summary.phase1_segments += phase1
+        self.summary.gripper_sources[episode.gripper_source] = (
+            self.summary.gripper_sources.get(episode.gripper_source, 0) + 1
+        )
+        self.summary.sync_warnings[episode.source.path] = (
+            self.summary.sync_warnings.get(episode.source.path, 0) + len(episode.sync.warnings)
+        )
+        self.summary.sequences.setdefault(episode.task, [name for _, name in skills])
         if len(self.entries) >= self.config.pipeline.flush_every:
             self.flush()
-        return assigned
+        return episode
 
     def write_copy(self, base: SkillBase) -> None:
         """`out/skillbase.json` and the manifest's record of it, always together."""
@@ -416,9 +436,9 @@ def _work(
                         summary.duplicates += 1
                         continue
                     seen.add(episode.episode_id)
-                    assigned = run.add(episode)
+                    annotated = run.add(episode)
                     if preview is not None:
-                        write_preview(episode, assigned, preview)
+                        write_preview(annotated, annotated.skills, preview)
                 if prepared.error is not None:
                     if not pipe.skip_bad:
                         raise AnnotateError(prepared.error)

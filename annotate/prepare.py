@@ -29,7 +29,9 @@ class PreparedEpisode:
     state float32 (T, 8 + J [+ K]) laid out as `shards.state_names(J[, object names])`;
     action float32 (T, A);
     images camera -> T JPEG byte strings; segments (start, end exclusive, boundary);
-    views: what the grounder sees per segment; speed (T,) m/s and gripper (T,) for previews.
+    views: what the grounder sees per segment; speed (T,) m/s and gripper (T,) for previews;
+    gripper_source: which signal timed the gripper boundaries (`SegmentResult`); skills: the
+    (skill id, name) of each segment once Phase 2 has grounded it (empty before).
     """
 
     episode_id: str
@@ -46,6 +48,9 @@ class PreparedEpisode:
     speed: np.ndarray
     gripper: np.ndarray
     sync: SyncReport
+    gripper_source: str = "none"
+    action_source: str = "recorded"
+    skills: tuple[tuple[int, str], ...] = ()
 
     @property
     def length(self) -> int:
@@ -170,6 +175,8 @@ def prepare_demo(demo: Demo, config: AnnotateConfig) -> PreparedEpisode:
         speed=np.asarray(result.speed, dtype=np.float32),
         gripper=np.asarray(result.gripper, dtype=np.float32),
         sync=demo.sync,
+        gripper_source=result.gripper_source,
+        action_source=demo.action_source,
     )
 
 

@@ -40,3 +40,17 @@ def quat_to_axis_angle(quat_xyzw: np.ndarray) -> np.ndarray:
     angle = 2.0 * np.arccos(w)
     scale = np.divide(angle, sin_half, out=np.zeros_like(sin_half), where=sin_half > 0.0)
     return quat[:, :3] * scale[:, None]
+
+
+def relative_rotations(quat_xyzw: np.ndarray) -> np.ndarray:
+    """(T, 4) quaternions xyzw -> (T - 1, 3) axis-angle (rad) of q[t + 1] * conj(q[t]).
+
+    Each step is taken the short way round (w >= 0), so its angle is in [0, π]; the input need
+    not be normalised.
+    """
+    q = np.asarray(quat_xyzw, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    a, b = q[1:], q[:-1] * [-1.0, -1.0, -1.0, 1.0]
+    w = a[:, 3:] * b[:, 3:] - np.sum(a[:, :3] * b[:, :3], axis=1, keepdims=True)
+    xyz = a[:, 3:] * b[:, :3] + b[:, 3:] * a[:, :3] + np.cross(a[:, :3], b[:, :3])
+    return quat_to_axis_angle(np.hstack([xyz, w]) * np.where(w < 0.0, -1.0, 1.0))

@@ -6,7 +6,7 @@ turns sharply while moving, or nearly stops and speeds up again.
 
 Frame t pairs the observation before action t with that action, so both rules put a boundary on
 the frame whose action starts the change: the last frame at the old gripper opening, the first
-frame of a new velocity (forward differences). Segments shorter than `min_segment` frames are
+frame of a new velocity (forward differences). Segments shorter than `min_segment_seconds` are
 merged, a motion boundary giving way to a gripper one. Deterministic: same demo and config, same
 segments. Settings and their measured defaults: `SegmentConfig`, docs/SEGMENTATION.md.
 """
@@ -20,10 +20,21 @@ from typing import Literal
 import numpy as np
 
 from annotate.demo import Demo
-from annotate.rotation import quat_to_axis_angle
+from annotate.rotation import relative_rotations
 from annotate.segment_config import SegmentConfig
 
-__all__ = ["Boundary", "GripperSource", "Segment", "SegmentConfig", "SegmentResult", "segment"]
+__all__ = [
+    "Boundary",
+    "GripperCommand",
+    "GripperSource",
+    "Segment",
+    "SegmentConfig",
+    "SegmentResult",
+    "describe_gripper",
+    "gripper_command",
+    "min_frames",
+    "segment",
+]
 
 Boundary = Literal["start", "gripper", "motion"]
 GripperSource = Literal["opening", "opening+command", "command", "none"]
@@ -56,9 +67,10 @@ class SegmentResult:
 
     speed: float64 (T,) smoothed end-effector speed (m/s, rotation included, see
     `rotation_radius`). gripper: float64 (T,) the signal Rule 1 read, as an opening in [0, 1]
-    (a command -1 / +1 maps to 1 / 0). gripper_source: "opening" (robot state), "opening+command"
-    (the opening, boundaries timed by the recorded command), "command" (the opening barely
-    moves), "none" (no gripper signal: Rule 1 added nothing).
+    (a command's open / closed level maps to 1 / 0). gripper_source: "opening" (robot
+    state), "opening+command" (the opening, boundaries timed by the recorded command),
+    "command" (the opening barely moves), "none" (no gripper signal: Rule 1 added nothing).
+    min_frames: `config.min_segment_seconds` in this demo's frames.
     """
 
     segments: tuple[Segment, ...]
@@ -66,6 +78,7 @@ class SegmentResult:
     gripper: np.ndarray
     gripper_source: GripperSource
     config: SegmentConfig
+    min_frames: int
 
     @property
     def boundaries(self) -> tuple[int, ...]:
@@ -104,16 +117,68 @@ def _debounce(state: np.ndarray, frames: int) -> np.ndarray:
     return out
 
 
+@dataclass(frozen=True)
+class GripperCommand:
+    """A recorded two-level gripper command: closed (bool (T,)) and its two levels."""
+
+    closed: np.ndarray
+    open_level: float
+    closed_level: float
+
+
 def _command(demo: Demo, config: SegmentConfig) -> np.ndarray | None:
-    """The recorded gripper command (T,) (-1 open, +1 close), or None if there is none."""
+    """The recorded gripper command as "closed" (bool (T,)), or None if there is none."""
+    command = gripper_command(demo, config)
+    return None if command is None else command.closed
+
+
+def gripper_command(demo: Demo, config: SegmentConfig | None = None) -> GripperCommand | None:
+    """The recorded gripper command (`config.command_index`), or None if there is none.
+
+    Any two-level column counts: +-1 (robosuite), {-1, 0} (older robosuite human demos),
+    {0, 1}, or a continuous command whose values sit in two clusters (>= 90 % of frames within
+    a quarter of the range from its lowest or highest value, the rarer level on >= 5 % of the
+    frames, so that a motion column with a few spikes is none); a constant +-1 is a command
+    that never changes, any other constant none. Which level closes: the one under which the
+    fingers are less open, where the opening moves; otherwise the higher one (robosuite: +1
+    closes).
+    """
+    config = config or SegmentConfig()
     width, index = demo.actions.shape[-1] if demo.actions.ndim == 2 else 0, config.command_index
-    if index is None or not -width <= index < width:
+    if index is None or not -width <= index < width or demo.length == 0:
         return None
-    command = demo.actions[:, index].astype(np.float64)
-    # robosuite-style commands are (nearly) binary; a continuous column is something else.
-    if np.mean(np.abs(command) >= 0.5) < 0.9 or np.abs(command).max() > 1.0 + 1e-6:
+    column = demo.actions[:, index].astype(np.float64)
+    lo, hi = float(column.min()), float(column.max())
+    if hi - lo < 1e-6:
+        # A constant +-1 is a robosuite command never changed (a door is never grasped); any
+        # other constant (0: an unused column) cannot be told from a motion column.
+        if abs(abs(lo) - 1.0) >= 1e-6:
+            return None
+        return GripperCommand(np.full(column.shape, lo > 0), -1.0, 1.0)
+    high = column > (lo + hi) / 2
+    near = np.minimum(column - lo, hi - column) <= 0.25 * (hi - lo)
+    if np.mean(near) < 0.9 or min(np.mean(high), np.mean(~high)) < 0.05:
         return None
-    return command
+    opening = demo.gripper.astype(np.float64)
+    moves = opening.size > 0 and float(np.ptp(opening)) >= config.min_opening_span
+    if moves and opening[high].mean() > opening[~high].mean():
+        return GripperCommand(~high, hi, lo)  # this recording's higher level opens
+    return GripperCommand(high, lo, hi)
+
+
+def describe_gripper(demo: Demo, config: SegmentConfig | None = None) -> str:
+    """One line: which signal times the gripper boundaries of `demo`, and the command's levels
+    (what `sce-annotate inspect` prints)."""
+    config = config or SegmentConfig()
+    result = segment(demo, config)
+    command = gripper_command(demo, config)
+    line = f"gripper boundaries timed by {result.gripper_source}"
+    if command is None:
+        return f"{line} (no two-level gripper command in actions[:, {config.command_index}])"
+    return (
+        f"{line} (command actions[:, {config.command_index}]: open {command.open_level:g}, "
+        f"closed {command.closed_level:g})"
+    )
 
 
 def _opening_events(opening: np.ndarray, config: SegmentConfig) -> list[tuple[int, bool, int]]:
@@ -157,19 +222,25 @@ def _gripper_rule(
     command = _command(demo, config) if config.gripper_signal != "opening" else None
     flips = []
     if command is not None:
-        closed = _debounce(command > 0.0, config.gripper_debounce)
+        closed = _debounce(command, config.gripper_debounce)
         flips = [(f, bool(closed[f])) for f in _changes(closed)]
     moves = opening.size > 0 and float(np.ptp(opening)) >= config.min_opening_span
     if config.gripper_signal == "command" or (config.gripper_signal == "auto" and not moves):
         if command is None:
             return [], opening, "none"
-        return [(f, f + config.gripper_debounce) for f, _ in flips], (1 - command) / 2, "command"
+        signal = np.where(command, 0.0, 1.0)
+        return [(f, f + config.gripper_debounce) for f, _ in flips], signal, "command"
     if not moves:
         return [], opening, "none"
     frames, used = [], set()
+    settle = float(demo.timestamps[0]) + config.settle_seconds
     for onset, closing, settled in _opening_events(opening, config):
         # The fingers lag the command: time the boundary by the nearest same-way flip.
         near = [f for f, c in flips if c == closing and -config.snap_frames <= f - onset <= 2]
+        if command is not None and not near:
+            continue  # the fingers moved while the command held (a twitch, a bounce): no event
+        if command is None and demo.timestamps[onset] < settle:
+            continue  # the fingers settle after a reset (a Sawyer twitches its fingers)
         frame = min(near, key=lambda f: (abs(f - onset), f)) if near else onset
         used.add(frame)
         frames.append((frame, settled))
@@ -186,15 +257,10 @@ def _twist(demo: Demo, radius: float) -> np.ndarray:
 
     Row t is the motion that action t caused; the last row repeats the one before.
     """
-    pos, q = demo.eef_pos.astype(np.float64), demo.eef_quat.astype(np.float64)
+    pos = demo.eef_pos.astype(np.float64)
     if pos.shape[0] < 2:
         return np.zeros((pos.shape[0], 6))
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    # Relative rotation q[t + 1] * conj(q[t]) (xyzw), taken the short way round (w >= 0).
-    a, b = q[1:], q[:-1] * [-1.0, -1.0, -1.0, 1.0]
-    w = a[:, 3:] * b[:, 3:] - np.sum(a[:, :3] * b[:, :3], axis=1, keepdims=True)
-    xyz = a[:, 3:] * b[:, :3] + b[:, 3:] * a[:, :3] + np.cross(a[:, :3], b[:, :3])
-    turn = quat_to_axis_angle(np.hstack([xyz, w]) * np.where(w < 0.0, -1.0, 1.0))
+    turn = relative_rotations(demo.eef_quat)
     twist = np.hstack([np.diff(pos, axis=0), radius * turn]) / np.diff(demo.timestamps)[:, None]
     return np.vstack([twist, twist[-1:]])
 
@@ -239,8 +305,38 @@ def _dips(speed: np.ndarray, moving: np.ndarray, config: SegmentConfig) -> list[
     return scores
 
 
-def _motion_rule(demo: Demo, config: SegmentConfig) -> tuple[list[Event], np.ndarray]:
-    """Rule 2: motion events and the smoothed speed (T,) in m/s."""
+def _brief_pauses(
+    vel: np.ndarray, moving: np.ndarray, busy: np.ndarray, times: np.ndarray,
+    config: SegmentConfig,
+) -> set[int]:
+    """Frames of `moving`'s flips (T,) that make no boundary: the ends of brief pauses.
+
+    A brief pause is a stopped run between two moving runs that lasts under `pause_seconds`
+    with no gripper event in it (`busy`: the fingers move; a stop to grasp is no pause): a
+    teleoperator lets go of the device for a moment. Its stop is no boundary (the pause joins
+    the move before it); its start is none either when the mean twist of the `turn_frames`
+    frames before and after the pause differ by under `turn_degrees` (the same move goes on).
+    """
+    drop, w = set(), config.turn_frames
+    cos_max = np.cos(np.radians(config.turn_degrees))
+    for start, end in itertools.pairwise([0, *_changes(moving), moving.shape[0]]):
+        if moving[start] or start == 0 or end == moving.shape[0]:
+            continue
+        if times[end] - times[start] >= config.pause_seconds or busy[start : end + 1].any():
+            continue
+        drop.add(start)
+        before, after = vel[max(0, start - w) : start].mean(axis=0), vel[end : end + w].mean(axis=0)
+        norms = float(np.linalg.norm(before) * np.linalg.norm(after))
+        if norms > 0.0 and float(before @ after) / norms >= cos_max:
+            drop.add(end)
+    return drop
+
+
+def _motion_rule(
+    demo: Demo, busy: np.ndarray, config: SegmentConfig
+) -> tuple[list[Event], np.ndarray]:
+    """Rule 2: motion events and the smoothed speed (T,) in m/s; busy (T + 1,) the frames
+    where the fingers move (Rule 1's events)."""
     vel = _twist(demo, config.rotation_radius)
     speed = np.linalg.norm(_smooth(vel, config.smooth_frames), axis=1)
     slow = speed < config.stopped_below
@@ -248,7 +344,10 @@ def _motion_rule(demo: Demo, config: SegmentConfig) -> tuple[list[Event], np.nda
     moving = _debounce(moving, config.motion_debounce)
     events = [(_DIP, score, t) for score, t in _dips(speed, moving, config)]
     events += [(_TURN, score, t) for score, t in _turns(vel, moving, config)]
+    brief = _brief_pauses(vel, moving, busy, demo.timestamps, config)
     for flip in _changes(moving):
+        if flip in brief:
+            continue
         start = flip
         # A start goes back to where the arm began to speed up (the acceleration onset).
         while moving[flip] and start > 0 and not slow[start - 1]:
@@ -296,19 +395,27 @@ def _merge(
     return bounds
 
 
+def min_frames(times: np.ndarray, seconds: float) -> int:
+    """`seconds` as a number of frames at the demo's median frame period (at least 1)."""
+    if times.shape[0] < 2:
+        return 1
+    return max(1, round(seconds / float(np.median(np.diff(times)))))
+
+
 def segment(demo: Demo, config: SegmentConfig | None = None) -> SegmentResult:
     """Phase 1 on one demo: contiguous segments covering frames [0, demo.length)."""
     config = config or SegmentConfig()
     length = demo.length
+    shortest = min_frames(demo.timestamps, config.min_segment_seconds)
     gripper_events, signal, source = _gripper_rule(demo, config)
-    events, speed = _motion_rule(demo, config)
     busy = np.zeros(length + 1, dtype=bool)  # frames where the fingers are moving
     for frame, settled in gripper_events:
         busy[frame : settled + 1] = True
+    events, speed = _motion_rule(demo, busy, config)
     motion = _motion_boundaries(events, busy, config.turn_frames)
     candidates: dict[int, Boundary] = dict.fromkeys(motion, "motion")
     candidates.update({f: "gripper" for f, _ in gripper_events})  # Rule 1 wins a shared frame
-    bounds = _merge(candidates, length, config.min_segment)
+    bounds = _merge(candidates, length, shortest)
     edges = [*(f for f, _ in bounds), length]
     kinds: list[Boundary] = ["start", *(k for _, k in bounds)]
     segments = tuple(
@@ -317,4 +424,4 @@ def segment(demo: Demo, config: SegmentConfig | None = None) -> SegmentResult:
     )
     speed.setflags(write=False)
     signal.setflags(write=False)
-    return SegmentResult(segments, speed, signal, source, config)
+    return SegmentResult(segments, speed, signal, source, config, shortest)

@@ -2,8 +2,8 @@
 
 Defaults were chosen by measurement on the simulated suite (boundaries against the experts' phase
 labels) and on the six real robosuite teleoperation files in tests/data; docs/SEGMENTATION.md has
-the table. Frames are rows of the canonical demo; speeds use its timestamps, so they do not
-depend on the recording rate.
+the table. Frames are rows of the canonical demo; speeds and the `*_seconds` settings use its
+timestamps, so they do not depend on the recording rate.
 """
 
 from __future__ import annotations
@@ -36,8 +36,10 @@ class SegmentConfig:
     # moves" (a gripper that never closes, or a source without one): the command is used
     # instead. Real and simulated demos that grasp span >= 0.37.
     min_opening_span: float = 0.2
-    # Column of `actions` holding a robosuite-style command (-1 open, +1 close); None: no
-    # command. It counts as a command only when |value| >= 0.5 on >= 90 % of frames.
+    # Column of `actions` holding the gripper command; None: no command. Any two-level column
+    # counts (+-1, {-1, 0}, {0, 1}, or continuous values in two clusters); which level closes
+    # is read from the opening (segment._command). Where there is a command, finger motion
+    # while it holds makes no boundary (a start-up twitch, a bounce on contact).
     command_index: int | None = -1
     # Frames (at most) that a command flip may precede the opening's visible onset and still
     # give the boundary its time: the fingers of a Panda holding an object take up to 6 frames
@@ -46,6 +48,10 @@ class SegmentConfig:
     # A gripper state (from the opening or the command) must hold this many frames to count:
     # the real nut-assembly demo flips its command for 3 frames and back.
     gripper_debounce: int = 4
+    # Seconds after the first frame in which finger motion makes no boundary when there is no
+    # command to tell a grasp from a twitch: fingers settle after a reset (Sawyer demos twitch
+    # in their first 10 frames, 0.5 s at 20 Hz); no demo measured grasps that early.
+    settle_seconds: float = 0.5
 
     # --- Rule 2: end-effector motion trend ---------------------------------------------------
     # Centred moving average (frames, odd) over the forward-difference velocity: removes
@@ -78,12 +84,18 @@ class SegmentConfig:
     # demos): 0.5 takes none of the first and the clearest of the second (docs/SEGMENTATION.md).
     dip_ratio: float = 0.5
     dip_frames: int = 10
+    # A pause (stopped between two moves) shorter than this (s) makes no segment of its own:
+    # it joins the move before it, and the move after it starts a segment only when it goes
+    # another way (over `turn_degrees`). Teleoperators pause for 0.3-0.9 s inside one reach
+    # (the real demos, docs/SEGMENTATION.md); 0 keeps every stop.
+    pause_seconds: float = 1.0
 
     # --- merging ---------------------------------------------------------------------------
-    # Segments shorter than this (frames) are merged into a neighbour, removing their motion
-    # boundary before a gripper boundary. The experts' last phase often lasts 3 frames (they
-    # stop on success): 4 drops lift recall to 0.53 (seed 1).
-    min_segment: int = 3
+    # Segments shorter than this (seconds, so that 10-100 Hz recordings behave alike; in
+    # frames at the demo's median frame period, at least 1) are merged into a neighbour,
+    # removing their motion boundary before a gripper boundary. The experts' last phase often
+    # lasts 3 frames at 20 Hz (they stop on success): 0.2 s drops lift recall to 0.53 (seed 1).
+    min_segment_seconds: float = 0.15
 
     def __post_init__(self) -> None:
         def bad(message: str) -> AnnotateError:
@@ -103,8 +115,17 @@ class SegmentConfig:
         for name, value in floats.items():
             if not math.isfinite(value) or value <= 0.0:
                 raise bad(f"{name} must be a positive number, got {value}")
-        if not math.isfinite(self.rotation_radius) or self.rotation_radius < 0.0:
-            raise bad(f"rotation_radius must be >= 0 (m), got {self.rotation_radius}")
+        non_negative = {
+            "rotation_radius": self.rotation_radius,
+            "settle_seconds": self.settle_seconds,
+            "pause_seconds": self.pause_seconds,
+            "min_segment_seconds": self.min_segment_seconds,
+        }
+        for name, value in non_negative.items():
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise bad(f"{name} must be a number, got {value!r}")
+            if not math.isfinite(value) or value < 0.0:
+                raise bad(f"{name} must be a finite number >= 0, got {value}")
         if self.stopped_below >= self.moving_above:
             raise bad("stopped_below must be smaller than moving_above (hysteresis)")
         if not self.turn_degrees < 180.0 or not self.dip_ratio < 1.0:
@@ -116,7 +137,6 @@ class SegmentConfig:
             "motion_debounce": (self.motion_debounce, 1),
             "turn_frames": (self.turn_frames, 1),
             "dip_frames": (self.dip_frames, 1),
-            "min_segment": (self.min_segment, 1),
         }
         for name, (value, least) in frames.items():
             if isinstance(value, bool) or not isinstance(value, int) or value < least:

@@ -22,6 +22,8 @@ class ReadOptions:
         message definitions.
     salvage: read the complete chunks of a truncated MCAP file instead of failing.
     filter_key: robomimic `mask/<filter_key>` demo list to read.
+    derive_actions: a bag or MCAP without an action stream gets actions derived from its
+        end-effector poses and gripper opening (`annotate.derive`) instead of failing.
     """
 
     topic_map: Path | None = None
@@ -30,6 +32,7 @@ class ReadOptions:
     typestore: str | None = None
     salvage: bool = False
     filter_key: str | None = None
+    derive_actions: bool = False
 
 
 @dataclass(frozen=True)

@@ -15,18 +15,23 @@ import json
 import struct
 from collections.abc import Callable, Container, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
 import zstandard
 from mcap.data_stream import ReadDataStream
-from mcap.exceptions import EndOfFile, McapError
+from mcap.exceptions import EndOfFile, McapError, RecordLengthLimitExceeded
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, ChunkIndex, Message, MessageIndex, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk, get_chunk_data_stream
+from mcap.stream_reader import (
+    CRCValidationError,
+    StreamReader,
+    breakup_chunk,
+    get_chunk_data_stream,
+)
 from mcap.summary import Summary
 from mcap_ros2.decoder import DecoderFactory
 
@@ -68,20 +73,54 @@ LIBRARY_ERRORS: tuple[type[Exception], ...] = (
 )
 _RECORD = struct.Struct("<BQ")  # every record: opcode, content length
 _MESSAGE = struct.Struct("<HIQQ")  # a message: channel id, sequence, log time, publish time
-_SALVAGE_HINT = "; the file may be truncated: pass --salvage to read its complete chunks"
 
 
 def _reason(err: BaseException) -> str:
     return " ".join(str(err).split()) or type(err).__name__
 
 
+def _plain(err: BaseException) -> str:
+    """A library error as a reason a person can act on: what is wrong with the file, without
+    the parser's internal numbers (a garbage length field reads as 10^19 bytes)."""
+    if _cut_short(err):
+        return "the file ends inside a record (cut short while recording or copying)"
+    if isinstance(err, RecordLengthLimitExceeded):
+        return "a record's length field is garbage (the file is cut short or overwritten there)"
+    if isinstance(err, CRCValidationError):
+        return "a chunk's checksum does not match its bytes (the data is corrupted)"
+    return _reason(err)
+
+
+class _Damaged(Exception):
+    """The file's structure is damaged (`_boundary` words it and says whether --salvage helps)."""
+
+
+def _salvage_hint(path: Path, options: ReadOptions) -> str:
+    """How the error message ends: the exact repair where --salvage reads a demo, else why not.
+
+    It tries the salvage (the error path only: a read of the whole file once more).
+    """
+    try:
+        frames = sum(d.length for d in McapReader().episodes(path, replace(options, salvage=True)))
+    except BadInputError as err:
+        if "salvaged 0 messages" in err.reason:
+            why = "no chunk before the damage is complete"
+        else:
+            why = "its complete chunks do not hold a usable demo"
+        return f"; --salvage cannot repair it ({why}): copy or record the file again"
+    return f"; rerun with --salvage to read the {frames} frames in its complete chunks"
+
+
 @contextmanager
-def _boundary(path: Path, salvage: bool) -> Iterator[None]:
+def _boundary(path: Path, options: ReadOptions) -> Iterator[None]:
     try:
         yield
-    except LIBRARY_ERRORS as err:
-        hint = "" if salvage else _SALVAGE_HINT
-        raise BadInputError(str(path), f"cannot read MCAP: {_reason(err)}{hint}") from err
+    except (*LIBRARY_ERRORS, _Damaged) as err:
+        reason = f"cannot read MCAP: {_plain(err)}"
+        if isinstance(err, _Damaged):
+            reason = str(err)
+        hint = "" if options.salvage else _salvage_hint(path, options)
+        raise BadInputError(str(path), f"{reason}{hint}") from err
 
 
 @dataclass(frozen=True)
@@ -174,7 +213,7 @@ def _linear(handle: IO[bytes], path: Path, salvage: bool, keep: bool) -> _Listin
     except LIBRARY_ERRORS as err:
         if not salvage:
             raise
-        reason = "the file ends inside a record" if _cut_short(err) else _reason(err)
+        reason = _plain(err)
         warning = (
             f"salvaged {sum(counts.values())} messages in {chunks} complete chunks "
             f"(the first {good} of {path.stat().st_size} bytes) of a damaged MCAP: {reason}"
@@ -188,8 +227,10 @@ def _indexed(handle: IO[bytes], path: Path) -> _Listing | None:
     try:
         summary = SeekingReader(handle, validate_crcs=True).get_summary()
     except LIBRARY_ERRORS as err:
-        raise BadInputError(
-            str(path), f"no valid footer at the end of the MCAP ({_reason(err)}){_SALVAGE_HINT}"
+        # Whatever the parser met where the footer should be, the end of the file is missing.
+        raise _Damaged(
+            "no valid footer at the end of the MCAP: the file is cut short (or its end is "
+            "overwritten)"
         ) from err
     if summary is None or summary.statistics is None or not summary.chunk_indexes:
         return None
@@ -389,12 +430,12 @@ class McapReader:
 
     def episodes(self, path: Path, options: ReadOptions) -> Iterator[Demo]:
         topic_map = load_topic_map(options.topic_map)
-        with _boundary(path, options.salvage), open(path, "rb") as handle:
+        with _boundary(path, options), open(path, "rb") as handle:
             listing = _listing(handle, path, options.salvage, keep=options.salvage)
             infos = listing.topic_infos()
             check_not_empty(str(path), infos, listing.warnings)
             decoders = _Decoders(listing)
-            if assign_roles(infos, topic_map).missing():
+            if assign_roles(infos, topic_map).missing(options.derive_actions):
                 # JointState names only take roles away: report what is missing with them.
                 roles = _roles(handle, listing, decoders, topic_map)
                 raise BadInputError(
@@ -408,7 +449,7 @@ class McapReader:
             roles, messages = settle_roles(
                 infos, topic_map, stream, lambda first: _joint_names(decoders, infos, first)
             )
-            if roles.missing():
+            if roles.missing(options.derive_actions):
                 raise BadInputError(
                     str(path), "; ".join([missing_reason(roles), *listing.warnings])
                 )
@@ -419,7 +460,7 @@ class McapReader:
 
     def inspect(self, path: Path, options: ReadOptions) -> Inspection:
         topic_map = load_topic_map(options.topic_map)
-        with _boundary(path, options.salvage), open(path, "rb") as handle:
+        with _boundary(path, options), open(path, "rb") as handle:
             listing = _listing(handle, path, options.salvage, keep=False)
             infos = listing.topic_infos()
             roles = _roles(handle, listing, _Decoders(listing), topic_map)

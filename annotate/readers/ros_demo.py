@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from annotate.demo import Demo, Source, SyncReport, episode_id, slugify, validate
+from annotate.derive import derive_actions
 from annotate.errors import BadInputError
 from annotate.gripper import GripperSpec, opening
 from annotate.readers.base import ReadOptions
@@ -30,7 +31,7 @@ from annotate.readers.ros_messages import (
     to_text,
     to_vector,
 )
-from annotate.readers.ros_roles import Roles, default_gripper_spec, is_finger
+from annotate.readers.ros_roles import Roles, default_gripper_spec, is_finger, missing_reason
 from annotate.sync import Stream, align, rate_reference
 from annotate.topic_map import TopicMap
 
@@ -261,8 +262,9 @@ def build_demo(
     `options.staleness`. The sync rate: `options.sync_rate`, else the topic map's.
     """
     b = _Builder(source, topics)
-    if roles.eef_pose is None or roles.gripper is None or roles.action is None:
-        raise b.fail(f"missing required roles: {', '.join(roles.missing())}")
+    if roles.missing(options.derive_actions):
+        raise b.fail(missing_reason(roles))
+    assert roles.eef_pose is not None and roles.gripper is not None
     clock = _synchronise(roles, topics, topic_map, options, b)
     picked = clock.picked
 
@@ -274,18 +276,21 @@ def build_demo(
     eef_field = roles.eef_field
     poses = b.convert(roles.eef_pose, picked[roles.eef_pose], lambda m: to_pose(m, eef_field))
     pose = b.finite(roles.eef_pose, np.stack(poses), picked[roles.eef_pose])
-    action_type, action_field = topics[roles.action].type, roles.action_field
-    actions = b.convert(
-        roles.action, picked[roles.action], lambda m: to_vector(m, action_type, action_field)
-    )
-    action = b.finite(roles.action, b.stack(roles.action, actions), picked[roles.action])
+    gripper = b.gripper(roles, picked[roles.gripper])
+    if roles.action is None:  # --derive-actions (checked above)
+        action = derive_actions(pose[:, :3], pose[:, 3:], gripper)
+    else:
+        action_type, action_field = topics[roles.action].type, roles.action_field
+        actions = b.convert(
+            roles.action, picked[roles.action], lambda m: to_vector(m, action_type, action_field)
+        )
+        action = b.finite(roles.action, b.stack(roles.action, actions), picked[roles.action])
     joints = None
     if roles.joints is not None:
         values, _ = b.joint_values(
             roles.joints, picked[roles.joints], roles.joint_names, fingers=False
         )
         joints = b.finite(roles.joints, values, picked[roles.joints]).astype(np.float32)
-    gripper = b.gripper(roles, picked[roles.gripper])
 
     notes = [*warnings, *roles.notes]
     instruction, task = _texts(roles, b, notes)
@@ -301,6 +306,7 @@ def build_demo(
         joints=joints,
         actions=action.astype(np.float32),
         source=source,
+        action_source="recorded" if roles.action is not None else "derived",
         sync=dataclasses.replace(clock.report, warnings=(*clock.report.warnings, *notes)),
     )
     return validate(demo)

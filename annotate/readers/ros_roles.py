@@ -71,9 +71,13 @@ class Roles:
     task_text: str | None = None
     notes: tuple[str, ...] = ()
 
-    def missing(self) -> tuple[str, ...]:
-        """Required roles without a source, in `REQUIRED_ROLES` order."""
-        return tuple(role for role in REQUIRED_ROLES if getattr(self, role) is None)
+    def missing(self, derive_actions: bool = False) -> tuple[str, ...]:
+        """Required roles without a source, in `REQUIRED_ROLES` order (the action is not
+        required when it is derived from the poses, `--derive-actions`)."""
+        return tuple(
+            role for role in REQUIRED_ROLES
+            if getattr(self, role) is None and not (derive_actions and role == "action")
+        )
 
     def topic_roles(self) -> dict[str, str]:
         """topic -> its roles joined by '+' ("joints+gripper"), for `inspect`."""
@@ -332,9 +336,17 @@ def check_not_empty(path: str, listing: Sequence[TopicInfo], notes: Sequence[str
 def missing_reason(roles: Roles) -> str:
     """One line for a recording that lacks required roles."""
     found = ", ".join(f"{topic} ({role})" for topic, role in roles.topic_roles().items())
-    text = f"missing required roles: {', '.join(roles.missing())}"
+    missing = roles.missing()
+    text = f"missing required roles: {', '.join(missing)}"
     text += f"; found {found}" if found else "; no usable topics"
-    text += " (name the topics in a topic map with --topic-map)"
+    if missing != ("action",):
+        text += " (name the topics in a topic map with --topic-map)"
+    if "action" in missing:
+        # No topic map can name a stream that was never recorded.
+        text += (
+            "; a recording without an action stream can be annotated with --derive-actions "
+            "(actions from the end-effector poses and the gripper opening)"
+        )
     if roles.notes:
         text += "; " + "; ".join(roles.notes)
     return text

@@ -363,12 +363,12 @@ class RosbagReader:
             check_not_empty(str(bag), infos)
             # JointState names only take roles away: what the types lack is missing anyway.
             roles = assign_roles(infos, topic_map)
-            if roles.missing():
+            if roles.missing(options.derive_actions):
                 raise BadInputError(str(bag), missing_reason(roles))
             candidates = decoder.connections(candidate_topics(infos, topic_map))
             stream = ((c.topic, (c, t, raw)) for c, t, raw in decoder.reader.messages(candidates))
             roles, messages = settle_roles(infos, topic_map, stream, decoder.names_of)
-            if roles.missing():
+            if roles.missing(options.derive_actions):
                 raise BadInputError(str(bag), missing_reason(roles))
             promised = {i.topic: i.count for i in infos}
             topics = self._decode(bag, decoder, messages, read_topics(roles), promised)

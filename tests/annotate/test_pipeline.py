@@ -604,7 +604,7 @@ def test_openai_grounder_survives_a_flaky_server_and_caches(
               "--fallback", "stub", "--quiet"]
 
     first = invoke(demos, "--out", tmp_path / "first", "--cache-dir", cache, *common)
-    segments = int(summary_value(first, "segments"))
+    segments = int(summary_value(first, "segments before merging"))  # one prompt each
     assert flaky.seen_faults == set(FlakyServer.faults)  # every kind of fault was met
     # One prompt per segment, retried once at most: every fault was recovered from.
     assert len(flaky.attempts) == segments and max(flaky.attempts.values()) == 2
@@ -623,7 +623,7 @@ def test_openai_grounder_survives_a_flaky_server_and_caches(
     flaky.broken = True
     third = invoke(demos, "--out", tmp_path / "third", "--cache-dir", tmp_path / "cache3",
                    *common)
-    assert flaky.requests == sent + 2 * int(summary_value(third, "segments"))
+    assert flaky.requests == sent + 2 * int(summary_value(third, "segments before merging"))
     stub = invoke(demos, "--out", tmp_path / "stub", "--quiet")
     assert shard_skills(tmp_path / "third") == shard_skills(tmp_path / "stub")
 
@@ -748,6 +748,24 @@ def test_a_killed_run_names_resume_and_abandon_and_abandon_starts_over(
     assert data is not None and len(data["episodes"]) == 2
     assert [bool(r.get("abandoned")) for r in data["runs"]] == [True, False]
     assert all(r["finished"] for r in data["runs"])
+
+
+def test_sync_warnings_reach_the_summary_and_the_manifest(tmp_path: Path) -> None:
+    """An MCAP whose pose stream repeats a header stamp and goes back in time once: the
+    summary counts the warnings per input, the manifest holds them in full."""
+    from tests.annotate.readers import ros_fixtures as fx
+
+    pose, base = "/robot/eef_pose", fx.topics.BASE_TIME_NS
+    messages = fx.edit(fx.stream(), pose, [5], lambda m: fx.restamp(m, base + 6 * 50_000_000))
+    messages = fx.edit(messages, pose, [10], lambda m: fx.restamp(m, base + 11 * 50_000_000))
+    messages = fx.edit(messages, pose, [11], lambda m: fx.restamp(m, base + 10 * 50_000_000))
+    odd = fx.write_mcap(messages, tmp_path / "demos" / "lift_000.mcap")
+    result = invoke(tmp_path / "demos", "--out", tmp_path / "shards", "--quiet")
+    assert int(summary_value(result, "sync warnings")) == 2
+    assert re.search(rf"^  {re.escape(str(odd))}: 2$", result.stdout, re.MULTILINE)
+    (episode,) = manifest(tmp_path / "shards")["episodes"]
+    warnings = " ".join(episode["sync_warnings"])
+    assert f"{pose}: 1 out-of-order stamps" in warnings and f"{pose}: 1 duplicate" in warnings
 
 
 def test_a_copied_input_is_annotated_once(recorded: dict[str, list[Path]], tmp_path: Path

@@ -118,8 +118,8 @@ def assert_valid(result: SegmentResult, length: int) -> None:
     assert [s.index for s in segs] == list(range(len(segs)))
     assert all(a.end == b.start for a, b in itertools.pairwise(segs))
     assert all(s.boundary in ("gripper", "motion") for s in segs[1:])
-    if length >= result.config.min_segment:
-        assert min(s.length for s in segs) >= result.config.min_segment
+    if length >= result.min_frames:
+        assert min(s.length for s in segs) >= result.min_frames
     assert result.speed.shape == (length,) and result.gripper.shape == (length,)
 
 
@@ -161,20 +161,24 @@ def test_a_finger_bounce_while_holding_is_debounced() -> None:
     assert starts(flicker) == [(CLOSE_AT, "gripper"), (OPEN_AT, "gripper")]
 
 
-def test_a_sliver_is_merged_keeping_the_gripper_boundary() -> None:
-    # The arm stops 2 frames before the fingers close: a 2-frame segment, merged away.
+def sliver_pick() -> Demo:
+    """The arm stops 2 frames (0.1 s) before the fingers close, lifts 0.9 s later."""
     velocity = np.zeros((60, 3))
     velocity[:20] = [0.2, 0.0, 0.0]
     velocity[40:] = [0.0, 0.0, 0.2]
     opening = np.ones(60)
     opening[23:28] = np.linspace(0.9, 0.5, 5)
     opening[28:] = 0.5
-    command = np.where(np.arange(60) >= 22, 1.0, -1.0)
-    result = segment(make_demo(velocity, opening, command))
+    return make_demo(velocity, opening, np.where(np.arange(60) >= 22, 1.0, -1.0))
+
+
+def test_a_sliver_is_merged_keeping_the_gripper_boundary() -> None:
+    # The 2-frame segment between the stop and the close is merged away.
+    result = segment(sliver_pick())
     assert_valid(result, 60)
     assert_near(starts(result), [(22, "gripper"), (40, "motion")], tol=1)
     # A larger minimum merges the pick's short stops and keeps its gripper boundaries.
-    coarse = segment(clean_pick(), SegmentConfig(min_segment=8))
+    coarse = segment(clean_pick(), SegmentConfig(min_segment_seconds=0.4))  # 8 frames
     assert_valid(coarse, PICK_LENGTH)
     assert_near(starts(coarse), [(25, "gripper"), (45, "motion"), (65, "motion"), (82, "gripper")])
 
@@ -196,7 +200,7 @@ def test_segments_always_cover_the_demo_and_are_deterministic(seed: int) -> None
     velocity = rng.normal(0.0, 0.15, (length, 3)) * (rng.random((length, 1)) < 0.7)
     opening = np.repeat(rng.random(length // 5 + 1) > 0.5, 5)[:length] * 0.6 + 0.4
     command = np.where(opening < 0.7, 1.0, -1.0)
-    config = SegmentConfig(min_segment=int(rng.integers(1, 8)))
+    config = SegmentConfig(min_segment_seconds=int(rng.integers(1, 8)) / RATE)
     demo = make_demo(velocity, opening + rng.normal(0.0, 0.03, length), command)
     first, second = segment(demo, config), segment(demo, config)
     assert_valid(first, length)
@@ -210,7 +214,8 @@ def test_config_is_validated() -> None:
         {"gripper_signal": "fingers"},
         {"moving_above": 0.01},
         {"smooth_frames": 4},
-        {"min_segment": 0},
+        {"min_segment_seconds": -0.1},
+        {"pause_seconds": float("nan")},
         {"gripper_debounce": 1.5},
         {"rotation_radius": -0.1},
         {"turn_degrees": 200.0},
@@ -243,7 +248,7 @@ def test_every_command_flip_of_the_real_demos_is_a_boundary() -> None:
         for flip in flips:
             near = [b for b in result.boundaries if abs(b - flip) <= 2]
             assert near, f"{name}: command flip at {flip} is no boundary ({result.boundaries})"
-        assert min(s.length for s in result.segments) >= config.min_segment, name
+        assert min(s.length for s in result.segments) >= result.min_frames, name
     assert flips_total == 18  # 1 + 1 + 4 + 8 + 2 + 3 x 1, the nut-assembly flicker debounced
 
 
@@ -281,3 +286,142 @@ def test_boundaries_match_the_phase_labels_of_the_whole_suite(tmp_path: Path) ->
     assert len(tasks) == 9
     demos = _record(tmp_path / "demos", tasks, 5)
     _check(_bench().evaluate(demos, list(tasks), SegmentConfig(), 3), tasks)
+
+
+# --- gripper command conventions, finger twitches, pauses, rates ---------------------------------
+
+
+def lagging_pick(lag: int = 3) -> Demo:
+    """The clean pick whose fingers follow the command `lag` frames late (a real Panda lags)."""
+    demo = clean_pick()
+    opening = np.ones(PICK_LENGTH)
+    opening[lag:] = demo.gripper[:-lag]
+    return replace(demo, gripper=opening.astype(np.float32))
+
+
+def with_command(demo: Demo, command: np.ndarray) -> Demo:
+    actions = demo.actions.copy()
+    actions[:, -1] = command
+    return replace(demo, actions=actions.astype(np.float32))
+
+
+CONVENTIONS = {
+    "plus-minus-one": (-1.0, 1.0),  # robosuite
+    "minus-one-zero": (-1.0, 0.0),  # older robosuite human demos
+    "zero-one": (0.0, 1.0),
+    "one-zero": (1.0, 0.0),  # 1 = open (a LeRobot-style gripper target)
+}
+
+
+@pytest.mark.parametrize("convention", [*CONVENTIONS, "continuous"])
+def test_every_two_level_gripper_command_times_the_boundaries(convention: str) -> None:
+    demo = lagging_pick()
+    closed = demo.actions[:, -1] > 0
+    if convention == "continuous":  # a trigger: two noisy clusters and a ramp between them
+        noise = np.random.default_rng(0).normal(0.0, 0.02, PICK_LENGTH)
+        command = np.where(closed, 0.8, 0.05) + noise
+        command[CLOSE_AT - 1] = 0.4
+    else:
+        open_level, closed_level = CONVENTIONS[convention]
+        command = np.where(closed, closed_level, open_level)
+    result = segment(with_command(demo, command))
+    assert result.gripper_source == "opening+command"
+    assert [f for f, k in starts(result) if k == "gripper"] == [CLOSE_AT, OPEN_AT]
+    # Without the command the same fingers put the boundaries 3 frames late.
+    late = segment(demo, SegmentConfig(gripper_signal="opening"))
+    assert [f for f, k in starts(late) if k == "gripper"] == [CLOSE_AT + 3, OPEN_AT + 3]
+    # The command alone (the opening never moves) gives the same frames.
+    still = segment(replace(with_command(demo, command), gripper=np.ones(PICK_LENGTH, np.float32)))
+    assert still.gripper_source == "command"
+    assert [f for f, k in starts(still) if k == "gripper"] == [CLOSE_AT, OPEN_AT]
+
+
+def test_a_minus_one_zero_command_on_a_real_demo_gives_the_plus_minus_one_boundaries() -> None:
+    name, demo = human_demos()[1]
+    assert "lift" in name
+    original = segment(demo)
+    older = with_command(demo, np.where(demo.actions[:, -1] > 0, 0.0, -1.0))
+    assert segment(older).segments == original.segments
+    assert segment(older).gripper_source == original.gripper_source == "opening+command"
+
+
+def test_a_column_that_is_no_command_is_not_read_as_one() -> None:
+    demo = clean_pick()
+    spikes = np.zeros(PICK_LENGTH)
+    spikes[[10, 50]] = 0.3  # a motion column: nearly always 0, two spikes
+    ramp = np.linspace(-1.0, 1.0, PICK_LENGTH)  # continuous, no clusters
+    for column in (spikes, ramp, np.zeros(PICK_LENGTH)):
+        assert segment(with_command(demo, column)).gripper_source == "opening"
+
+
+def twitching_pick(command: bool) -> Demo:
+    """The clean pick whose fingers close halfway and reopen in frames 2-9 (a Sawyer after
+    reset) while the command stays "open"."""
+    demo = clean_pick(with_command=command)
+    opening = demo.gripper.copy()
+    opening[2:10] = [0.7, 0.5, 0.5, 0.5, 0.5, 0.5, 0.7, 0.9]
+    return replace(demo, gripper=opening)
+
+
+@pytest.mark.parametrize("command", [True, False], ids=["command", "opening-only"])
+def test_a_start_up_twitch_makes_no_grasp(command: bool) -> None:
+    result = segment(twitching_pick(command))
+    assert_near(starts(result), PICK_EXPECTED)
+    if not command:  # without the settle window the twitch makes gripper boundaries
+        twitch = segment(twitching_pick(False), SegmentConfig(settle_seconds=0.0))
+        assert [k for f, k in starts(twitch) if f < 12].count("gripper") >= 1
+
+
+def test_finger_motion_while_the_command_holds_is_no_boundary() -> None:
+    demo = clean_pick()
+    opening = demo.gripper.copy()
+    opening[55:65] = 1.0  # the held cube slips out and the fingers spring open: command closed
+    result = segment(replace(demo, gripper=opening))
+    assert [f for f, k in starts(result) if k == "gripper"] == [CLOSE_AT, OPEN_AT]
+
+
+def reach(second: list[float], pause: int) -> Demo:
+    """1 s of reaching along x, a pause of `pause` frames, 1 s along `second`, rest."""
+    velocity = np.zeros((40 + pause + 20, 3))
+    velocity[:20] = [0.15, 0.0, 0.0]
+    velocity[20 + pause : 40 + pause] = second
+    length = velocity.shape[0]
+    return make_demo(velocity, np.ones(length), -np.ones(length))
+
+
+def test_a_brief_pause_is_no_segment_and_splits_only_a_new_direction() -> None:
+    same = segment(reach([0.15, 0.0, 0.0], pause=10))  # 0.5 s, the same way on
+    assert [f for f, _ in starts(same)] == [pytest.approx(50, abs=2)]  # the final stop only
+    turn = segment(reach([0.0, 0.0, 0.15], pause=10))  # 0.5 s, then up
+    assert [f for f, _ in starts(turn)] == [pytest.approx(30, abs=2), pytest.approx(50, abs=2)]
+    long = segment(reach([0.15, 0.0, 0.0], pause=30))  # 1.5 s: a stop, then a new move
+    assert len(long.segments) == 4
+    keep = segment(reach([0.15, 0.0, 0.0], pause=10), SegmentConfig(pause_seconds=0.0))
+    assert len(keep.segments) == 4
+
+
+def resampled(demo: Demo, factor: int) -> Demo:
+    """`demo` recorded `factor` times faster: positions and opening interpolated."""
+    t = demo.timestamps
+    fine = np.arange((demo.length - 1) * factor + 1) / (RATE * factor)
+
+    def interp(values: np.ndarray) -> np.ndarray:
+        return np.stack([np.interp(fine, t, c) for c in values.T], axis=1).astype(np.float32)
+
+    index = np.minimum(np.round(fine * RATE).astype(int), demo.length - 1)
+    return replace(
+        demo, timestamps=fine, eef_pos=interp(demo.eef_pos), eef_quat=demo.eef_quat[index],
+        gripper=interp(demo.gripper[:, None])[:, 0], actions=demo.actions[index],
+    )
+
+
+def test_the_minimum_segment_is_a_duration_whatever_the_rate() -> None:
+    # The arm stops 0.1 s before the fingers close: a sliver at 20 Hz (2 frames) and at 100 Hz
+    # (10 frames, over the old 3-frame minimum); both merge it.
+    for factor in (1, 5):
+        fast = resampled(sliver_pick(), factor)
+        result = segment(fast)
+        assert result.min_frames == 3 * factor
+        times = [float(fast.timestamps[s.start]) for s in result.segments[1:]]
+        assert [s.boundary for s in result.segments[1:]] == ["gripper", "motion"], factor
+        assert times == [pytest.approx(1.1, abs=0.1), pytest.approx(2.0, abs=0.1)], factor

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 import shutil
 from pathlib import Path
 
@@ -114,13 +115,29 @@ def test_json_foxglove_channels_read_like_cdr(folder: Path, demo: Demo, generic:
 
 
 def test_truncated_mcap_fails_with_a_salvage_hint(recorded: Path, tmp_path: Path) -> None:
+    """Every cut gives a message a person can act on: --salvage exactly where it reads a demo
+    (and how many frames), else that it cannot help; never the parser's internal numbers."""
     data = recorded.read_bytes()
     cut = tmp_path / "lift_000.mcap"
+    hinted = hopeless = 0
     for size in fx.cut_points(len(data)):
         cut.write_bytes(data[:size])
-        assert ("--salvage" if size >= 8 else "truncated") in str(bad(cut)), size
+        message = str(bad(cut))
+        assert not re.search(r"\d{12}", message), message  # no garbage lengths, no offsets
+        if size < 8:
+            assert "truncated" in message, size
+            continue
+        frames = re.search(r"rerun with --salvage to read the (\d+) frames", message)
+        if frames:
+            hinted += 1
+            assert read(cut, ReadOptions(salvage=True)).length == int(frames.group(1)), size
+        else:
+            hopeless += 1
+            assert "--salvage cannot repair it" in message, message
+            bad(cut, ReadOptions(salvage=True))
         with pytest.raises(BadInputError):
             READER.inspect(cut, ReadOptions())
+    assert hinted and hopeless  # the recorder's file holds several chunks
 
 
 def test_salvage_keeps_the_complete_chunks_of_a_truncated_mcap(
