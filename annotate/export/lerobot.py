@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import shutil
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -121,12 +122,22 @@ def export_lerobot(shards: Path, out: Path, config: ExportConfig | None = None, 
     try:
         bar = tqdm(total=sum(e.frames for e in entries), unit="frame", desc="export",
                    disable=not progress)
-        with bar:
-            for entry in entries:
+        with bar, ThreadPoolExecutor(max_workers=1) as reader:
+            # The next episode is read and its JPEG decoded while this one is encoded (both
+            # release the GIL): the export then runs at about the encoder's own speed.
+            def load(entry: EpisodeEntry) -> tuple[EpisodeRows, dict[str, np.ndarray]]:
                 episode = _read(shards, entry)
+                return episode, _decode(episode, shards / entry.file)
+
+            ahead: Future[tuple[EpisodeRows, dict[str, np.ndarray]]] = reader.submit(
+                load, entries[0])
+            for number, entry in enumerate(entries):
+                episode, images = ahead.result()
+                if number + 1 < len(entries):
+                    ahead = reader.submit(load, entries[number + 1])
                 times = episode.timestamps - episode.timestamps[0]
                 retime = max(retime, float(np.abs(times - np.arange(len(times)) / fps).max()))
-                writer.add(episode, _decode(episode, shards / entry.file), names)
+                writer.add(episode, images, names)
                 bar.update(entry.frames)
         writer.finish(names, config.robot_type)
         shutil.copyfile(shards / "skillbase.json", staging / SKILLBASE_PATH)

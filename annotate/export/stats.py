@@ -40,24 +40,26 @@ def vector_stats(values: np.ndarray) -> Stats:
 def image_stats(frames: np.ndarray) -> Stats:
     """Per-channel stats of uint8 (T, H, W, 3) frames scaled to [0, 1], each (3, 1, 1).
 
-    From at most IMAGE_SAMPLES frames spread over the episode, in integer sums (exact, and
-    several times faster than float arrays of every pixel).
+    From at most IMAGE_SAMPLES frames spread over the episode, through a 256-bin histogram per
+    channel: exact, and about ten times faster than reducing the pixels themselves.
     """
     step = max(1, -(-frames.shape[0] // IMAGE_SAMPLES))
-    pixels = frames[::step].reshape(-1, 3)
-    n = pixels.shape[0]
-    wide = pixels.astype(np.int64)
-    mean = wide.sum(axis=0) / n
-    square = np.einsum("ij,ij->j", wide, wide) / n
+    sample = frames[::step]
+    levels = np.arange(256, dtype=np.float64)
+    counts = np.stack([np.bincount(sample[..., c].ravel(), minlength=256) for c in range(3)])
+    n = counts.sum(axis=1)
+    mean = counts @ levels / n
+    std = np.sqrt(np.maximum(counts @ levels**2 / n - mean**2, 0.0))
+    seen = counts > 0
 
     def shaped(values: np.ndarray) -> np.ndarray:
         return (np.asarray(values, dtype=np.float64) / 255.0).reshape(3, 1, 1)
 
     return {
-        "min": shaped(pixels.min(axis=0)),
-        "max": shaped(pixels.max(axis=0)),
+        "min": shaped(seen.argmax(axis=1)),
+        "max": shaped(255 - seen[:, ::-1].argmax(axis=1)),
         "mean": shaped(mean),
-        "std": shaped(np.sqrt(np.maximum(square - mean**2, 0.0))),
+        "std": shaped(std),
         "count": np.array([frames.shape[0]]),
     }
 
