@@ -24,8 +24,9 @@ ROTATION_SCALE_RAD = 0.5  # ... and turns it 0.5 rad
 def derive_actions(eef_pos: np.ndarray, eef_quat: np.ndarray, gripper: np.ndarray) -> np.ndarray:
     """float32 (T, 7) actions from eef_pos (T, 3) m, eef_quat (T, 4) xyzw, gripper (T,) opening.
 
-    The gripper command is +1 (close) where the opening is under the middle of its own range,
-    -1 elsewhere; -1 throughout when it never moves by 0.2 of its [0, 1] scale.
+    The gripper command is +1 (close) where the opening is under the middle of its own range
+    (from the onset of the finger motion that took it there), -1 elsewhere; -1 throughout when
+    it never moves by 0.2 of its [0, 1] scale.
     """
     frames = eef_pos.shape[0]
     actions = np.zeros((frames, 7))
@@ -34,8 +35,28 @@ def derive_actions(eef_pos: np.ndarray, eef_quat: np.ndarray, gripper: np.ndarra
         actions[:-1, 3:6] = relative_rotations(eef_quat) / ROTATION_SCALE_RAD
         actions[-1, :6] = actions[-2, :6]
     actions[:, :6] = np.clip(actions[:, :6], -1.0, 1.0)
-    opening = gripper.astype(np.float64)
-    lo, span = (float(opening.min()), float(np.ptp(opening))) if frames else (0.0, 0.0)
-    closed = opening < lo + 0.5 * span if span >= 0.2 else np.zeros(frames, dtype=bool)
-    actions[:, 6] = np.where(closed, 1.0, -1.0)
+    actions[:, 6] = np.where(_closed(gripper.astype(np.float64)), 1.0, -1.0)
     return actions.astype(np.float32)
+
+
+def _closed(opening: np.ndarray) -> np.ndarray:
+    """bool (T,): the command that closed the fingers, from the frame their motion began.
+
+    The fingers cross the middle of their range a few frames after the command (they take
+    ~4-8 frames to close), so each crossing is moved back to the onset of that motion: the
+    frames before it where the opening moved that way by over 5 % of its range per frame.
+    """
+    frames = opening.shape[0]
+    span = float(np.ptp(opening)) if frames else 0.0
+    if span < 0.2:
+        return np.zeros(frames, dtype=bool)
+    closed = opening < float(opening.min()) + 0.5 * span
+    out = closed.copy()
+    step = np.diff(opening) / span
+    for flip in np.flatnonzero(np.diff(closed)) + 1:
+        way = -1.0 if closed[flip] else 1.0  # closing: the opening falls
+        onset = flip
+        while onset > 0 and step[onset - 1] * way > 0.05:
+            onset -= 1
+        out[onset:flip] = closed[flip]
+    return out
