@@ -46,7 +46,8 @@ stages:
     do:
       cmd: >-
         sce-eval data/runs/${key} --episodes ${evaluate.episodes}
-        --workers ${evaluate.workers} --work-dir data/work
+        --final-episodes ${evaluate.final_episodes} --workers ${evaluate.workers}
+        --work-dir data/work
       deps:
         - data/runs/${key}/checkpoints
         - data/runs/${key}/stages.json

@@ -55,7 +55,8 @@ train:
     checkpoint_every: 250
 
 evaluate:
-  episodes: 5        # per task and stage; 3 seeds give 15 per method and cell
+  episodes: 5          # per task and stage; 3 seeds give 15 per method and cell
+  final_episodes: 12   # the last stage: Final SR's 95 % interval within +-10 for one seed
   workers: 2
 
 # Three seeds for the methods of the paper's main table, one for the ablations and the

@@ -59,6 +59,7 @@ train:
 
 evaluate:
   episodes: 2              # initial states 0 and 1 of each task; the paper uses 50
+  final_episodes: 2        # the last stage (Final SR)
   workers: 2
 
 # One seed each: a run takes ~30 min here (docs/RESULTS.md).

@@ -43,7 +43,8 @@ train:
     checkpoint_every: 200
 
 evaluate:
-  episodes: 5        # per task and stage; the paper uses 50 (20 gives about +-20 % CI)
+  episodes: 10        # per task and stage; the paper uses 50 (docs/EVALUATION.md, "Episodes")
+  final_episodes: 20  # per task at the last stage: it alone decides Final SR
   workers: 2
 
 # One training run per entry, named <method>-s<seed> by convention: the stages train@<name>

@@ -14,7 +14,13 @@ from typing import Any
 
 import numpy as np
 
-from evaluate.alpha import analyse_alpha, episode_alpha
+from evaluate.alpha import (
+    PROFILE_WINDOW,
+    analyse_alpha,
+    boundary_profile,
+    episode_fusion,
+    profile_from_windows,
+)
 from evaluate.anchors import anchor_gaps, collect_anchors, load_anchors
 from evaluate.drift import LEVELS, feature_drift
 from evaluate.errors import EvaluateError
@@ -48,6 +54,7 @@ class AnalysisSettings:
     anchor_search: int = 10
     alpha_episodes: int = 2
     alpha_window: int = 3
+    profile_window: int = PROFILE_WINDOW
     exec_steps: int | None = None
     device: str = "cpu"
     loader: str = DEFAULT_LOADER
@@ -164,17 +171,28 @@ def anchor_analysis(
 def alpha_analysis(
     run: RunInfo, settings: AnalysisSettings, policies: Policies, progress: Progress | None = None
 ) -> dict[str, Any]:
-    """alpha near transitions vs inside segments with the final checkpoint, per task."""
+    """alpha near transitions vs inside segments with the final checkpoint, per task; and the
+    Sec. 4.5 form: alpha and the transition branch's share, each normalised within its skill,
+    around transitions (`evaluate.alpha.boundary_profile`), per task and pooled."""
     final_stage = len(run.stages) - 1
     policy = policies[final_stage]
     tasks: dict[str, Any] = {}
+    pooled: dict[str, list[np.ndarray]] = {"alpha": [], "share": []}
     for task in run.tasks:
         episodes, source = _samples(run, task, policy, settings.alpha_episodes)
-        alphas = [episode_alpha(policy, e) for e in episodes]
-        if any(a is None for a in alphas):
+        fusions = [episode_fusion(policy, e) for e in episodes]
+        if any(f is None for f in fusions):
             return {"available": False, "reason": "the policy reports no alpha (no DETE)"}
-        result = analyse_alpha(task, [a for a in alphas if a is not None], episodes,
-                               settings.alpha_window)
+        found = [f for f in fusions if f is not None]
+        result = analyse_alpha(task, [f.alpha for f in found], episodes, settings.alpha_window)
+        profiles: dict[str, Any] = {}
+        series = {"alpha": [f.alpha.mean(axis=1) for f in found]}
+        if all(f.share is not None for f in found):
+            series["share"] = [f.share.mean(axis=1) for f in found if f.share is not None]
+        for name, values in series.items():
+            profile, rows = boundary_profile(values, episodes, settings.profile_window)
+            profiles[name] = profile.to_json()
+            pooled[name].append(rows)
         tasks[task] = {
             "source": source,
             "near": result.split.near,
@@ -184,16 +202,28 @@ def alpha_analysis(
             "relative_decrease": result.split.relative_decrease,
             "per_layer": list(result.per_layer),
             "profile": [None if np.isnan(v) else float(v) for v in result.profile],
+            "normalised": profiles,
         }
         if progress:
-            progress(f"alpha {task}: relative decrease {result.split.relative_decrease:.1%}")
+            share = profiles.get("share", {}).get("rise")
+            share_text = "" if share is None else f", transition share rise {share:+.3f}"
+            progress(f"alpha {task}: relative decrease {result.split.relative_decrease:.1%}"
+                     f"{share_text}")
     decreases = [t["relative_decrease"] for t in tasks.values()]
+    window = settings.profile_window
     return {
         "available": True,
         "stage": final_stage,
         "window": settings.alpha_window,
+        "profile_window": window,
         "tasks": tasks,
         "mean_relative_decrease": float(np.mean(decreases)) if decreases else None,
+        # every task's transitions together, each frame still normalised within its own skill
+        "pooled": {
+            name: profile_from_windows(np.concatenate(rows), window).to_json()
+            for name, rows in pooled.items()
+            if rows
+        },
     }
 
 

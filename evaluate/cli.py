@@ -44,6 +44,13 @@ def evaluate_command(
     episodes: Annotated[
         int, typer.Option(help="Rollout episodes per task and stage (the paper uses 50).")
     ] = 20,
+    final_episodes: Annotated[
+        int | None,
+        typer.Option(
+            help="Episodes per task at the run's last stage instead (default: --episodes); "
+            "they decide Final SR, so more there narrow its 95 % interval most."
+        ),
+    ] = None,
     workers: Annotated[
         int, typer.Option(help="Processes the episodes are spread over (1 = this process).")
     ] = 1,
@@ -96,6 +103,7 @@ def evaluate_command(
     """Evaluate RUN_DIR: every finished stage on every task seen so far, then the metrics."""
     settings = EvalSettings(
         episodes=episodes,
+        final_episodes=final_episodes,
         workers=workers,
         exec_steps=exec_steps,
         video_episodes=video_episodes if video else 0,

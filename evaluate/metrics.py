@@ -111,6 +111,34 @@ def continual_metrics(
     )
 
 
+def metric_arrays(matrix: np.ndarray, introduced: Sequence[int]) -> dict[str, np.ndarray]:
+    """The four metrics of many success matrices at once (the bootstrap's resamples).
+
+    matrix: (..., stages, tasks), NaN where a task is not yet introduced; returns arrays of the
+    leading shape for "fwt", "nbt", "auc" and "final_sr" (the first three NaN for a single
+    stage). The same formulas as `continual_metrics` (tested to agree), on arrays.
+    """
+    matrix = np.asarray(matrix, dtype=np.float64)
+    stages = matrix.shape[-2]
+    start = np.asarray(introduced)
+    rows = np.arange(stages)[:, None]
+    seen, later = rows >= start[None, :], rows > start[None, :]  # (stages, tasks)
+    learned = matrix[..., start, np.arange(len(start))]  # R[s_k, k], (..., tasks)
+    auc = np.where(seen, matrix, 0.0).sum(-2) / seen.sum(0)
+    drops = np.where(later, learned[..., None, :] - matrix, 0.0).sum(-2)
+    forgetting = drops / np.maximum(later.sum(0), 1)  # 0 for tasks of the last stage
+    final = matrix[..., stages - 1, :].mean(-1)
+    if stages == 1:
+        none = np.full(final.shape, np.nan)
+        return {"fwt": none, "nbt": none, "auc": none, "final_sr": final}
+    return {
+        "fwt": learned.mean(-1),
+        "nbt": forgetting.mean(-1),  # the paper's 1/T, tasks without a term count as 0
+        "auc": auc.mean(-1),
+        "final_sr": final,
+    }
+
+
 def _diagonal_stream(matrix: np.ndarray) -> ContinualMetrics:
     matrix = np.asarray(matrix, dtype=np.float64)
     if matrix.ndim != 2 or matrix.shape[0] != matrix.shape[1]:

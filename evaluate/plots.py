@@ -151,6 +151,40 @@ def plot_alpha(alpha: dict[str, Any], path: Path) -> Path:
     return _save(figure, path)
 
 
+def plot_boundary_profiles(alpha: dict[str, Any], path: Path) -> Path:
+    """Sec. 4.5's form: alpha (left) and the transition branch's share (right) around skill
+    transitions, each frame over its own skill's mean; every task's transitions pooled, with
+    the 95 % bootstrap band over transitions."""
+    pooled = alpha.get("pooled", {})
+    names = [n for n in ("alpha", "share") if n in pooled]
+    figure = Figure(figsize=(4.5 * max(1, len(names)), 3.5))
+    panels = figure.subplots(1, max(1, len(names)), squeeze=False)[0]
+    titles = {"alpha": "alpha", "share": "transition branch share"}
+    for axes, name in zip(panels, names, strict=False):
+        profile = pooled[name]
+        window = int(profile["window"])
+        offsets = np.arange(-window, window + 1)
+
+        def values(key: str, data: dict[str, Any] = profile) -> np.ndarray:
+            return np.array([np.nan if v is None else v for v in data[key]], dtype=float)
+
+        axes.plot(offsets, values("mean"), marker=".", label="all tasks")
+        axes.fill_between(offsets, values("low"), values("high"), alpha=0.25)
+        for task, result in alpha["tasks"].items():
+            if name in result.get("normalised", {}):
+                axes.plot(offsets, values("mean", result["normalised"][name]), linewidth=0.7,
+                          alpha=0.6, label=task_label(task))
+        axes.axvline(0, color="grey", linewidth=0.8)
+        axes.axhline(1, color="grey", linewidth=0.5, linestyle=":")
+        rise, (low, high) = profile["rise"], profile["rise_interval"]
+        rise_text = "–" if rise is None else f"{rise:+.3f} [{low:+.3f}, {high:+.3f}]"
+        axes.set_title(f"{titles[name]}: boundary rise {rise_text}", fontsize="small")
+        axes.set_xlabel("frames from a skill transition")
+        axes.set_ylabel("value / its skill's mean")
+        axes.legend(fontsize="x-small")
+    return _save(figure, path)
+
+
 def plot_run(run_dir: Path) -> list[Path]:
     """Every plot the run's metrics.json and analysis/*.json allow, into RUN_DIR/plots/."""
     out = run_dir / "plots"
@@ -175,4 +209,6 @@ def plot_run(run_dir: Path) -> list[Path]:
         alpha = read_json(analysis / "alpha.json")
         if alpha.get("available") and alpha["tasks"]:
             written.append(plot_alpha(alpha, out / "alpha.png"))
+            if alpha.get("pooled"):
+                written.append(plot_boundary_profiles(alpha, out / "alpha_boundary.png"))
     return written

@@ -1,9 +1,12 @@
-"""`sce-report`: runs side by side in the paper's table format.
+"""`sce-report`: runs side by side in the paper's table format, with 95 % intervals.
 
 Runs are grouped by method (config.yaml `method`, else stages.json "method", else the folder
-name); a method with several runs (seeds) shows mean ± std (sample std, ddof = 1). Values are
-percentages with one decimal; a metric a run cannot have (FWT, NBT, AUC of a single-stage
-multitask run) shows "–".
+name). A cell is the metric's mean over the method's runs (seeds) and its 95 % bootstrap
+interval (`evaluate.intervals`: over the episodes of every cell of R, and over the runs where
+there are several). Values are percentages with one decimal; a metric a run cannot have (FWT,
+NBT, AUC of a single-stage multitask run) shows "–". A second table gives every pair of
+methods' differences with their intervals, marking those whose interval excludes 0, and one
+sentence generated from these numbers says what the table shows.
 """
 
 from __future__ import annotations
@@ -11,26 +14,50 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from evaluate.errors import EvaluateError
+from evaluate.intervals import CellCounts, Difference, Interval, differences, metric_intervals
 from evaluate.run_dir import METRICS, load_run
 from evaluate.store import read_json
 
 COLUMNS = (("fwt", "FWT ↑"), ("nbt", "NBT ↓"), ("auc", "AUC ↑"), ("final_sr", "Final SR ↑"))
 MISSING = "–"
+PLOTS = Path("plots") / "R.png"
 
 
 @dataclass(frozen=True)
 class RunSummary:
-    """One evaluated run: its method, seed and metrics (fractions or None)."""
+    """One evaluated run: its method, seed, metrics (fractions or None) and the episode counts
+    of every cell of R (None for a metrics.json without R)."""
 
     path: Path
     method: str
     seed: int | None
     metrics: dict[str, float | None]
     complete: bool
+    counts: CellCounts | None = None
+
+
+def _matrix(rows: list[list[float | None]]) -> np.ndarray:
+    return np.array([[np.nan if v is None else v for v in row] for row in rows], dtype=float)
+
+
+def cell_counts(document: dict[str, Any]) -> CellCounts | None:
+    """The episode counts of a metrics.json: stored per cell, or for files written before they
+    were, R times the one `episodes` count of every cell (rates of n episodes are k/n)."""
+    if "R" not in document or "introduced" not in document:
+        return None
+    introduced = tuple(int(s) for s in document["introduced"])
+    if "successes" in document and "episode_counts" in document:
+        return CellCounts(
+            _matrix(document["successes"]), _matrix(document["episode_counts"]), introduced
+        )
+    rates = _matrix(document["R"])
+    episodes = np.where(np.isnan(rates), np.nan, float(document["episodes"]))
+    return CellCounts(np.round(rates * episodes), episodes, introduced)
 
 
 def load_summary(run_dir: Path) -> RunSummary:
@@ -51,6 +78,7 @@ def load_summary(run_dir: Path) -> RunSummary:
         seed=int(seed) if seed is not None else None,
         metrics={key: document["metrics"].get(key) for key, _ in COLUMNS},
         complete=bool(document.get("complete", True)),
+        counts=cell_counts(document),
     )
 
 
@@ -62,33 +90,159 @@ def group_by_method(runs: Sequence[RunSummary]) -> dict[str, list[RunSummary]]:
     return groups
 
 
-def format_cell(values: Sequence[float | None]) -> str:
-    """Percentages with one decimal: "83.4", or "83.4 ± 1.2" over several runs."""
+def percent(value: float) -> str:
+    return f"{100 * value:.1f}"
+
+
+def format_cell(values: Sequence[float | None], interval: Interval | None = None) -> str:
+    """Percentages with one decimal: the mean over runs, then its interval: "83.4 [76.1, 90.0]"
+    ("83.4" alone where the runs have no episode counts)."""
     present = [v for v in values if v is not None]
     if not present or len(present) != len(values):
         return MISSING
-    percent = 100 * np.asarray(present, dtype=float)
-    if len(percent) == 1:
-        return f"{percent[0]:.1f}"
-    return f"{percent.mean():.1f} ± {percent.std(ddof=1):.1f}"
+    mean = percent(float(np.mean(present)))
+    if interval is None or np.isnan(interval.low):
+        return mean
+    return f"{mean} [{percent(interval.low)}, {percent(interval.high)}]"
+
+
+@dataclass(frozen=True)
+class MethodRow:
+    """A method's runs, their mean metrics and intervals (None without episode counts)."""
+
+    method: str
+    runs: list[RunSummary]
+    intervals: dict[str, Interval] | None
+
+    def mean(self, key: str) -> float | None:
+        values = [r.metrics[key] for r in self.runs]
+        if any(v is None for v in values):
+            return None
+        return float(np.mean([v for v in values if v is not None]))
+
+
+def method_rows(runs: Sequence[RunSummary]) -> list[MethodRow]:
+    rows = []
+    for method, members in group_by_method(runs).items():
+        counts = [m.counts for m in members]
+        poolable = all(c is not None for c in counts) and len(
+            {(c.episodes.shape, c.introduced) for c in counts if c is not None}
+        ) == 1
+        intervals = metric_intervals([c for c in counts if c is not None]) if poolable else None
+        rows.append(MethodRow(method, members, intervals))
+    return rows
+
+
+def _seeds_note(row: MethodRow) -> str:
+    seeds = [str(m.seed) for m in row.runs if m.seed is not None]
+    seed_text = f" (seeds {', '.join(seeds)})" if seeds else ""
+    episodes = sorted(
+        {int(n) for m in row.runs if m.counts is not None for n in
+         m.counts.episodes[~np.isnan(m.counts.episodes)]}
+    )
+    episode_text = f", {'/'.join(map(str, episodes))} episodes per cell" if episodes else ""
+    return f"{row.method}: {len(row.runs)} run(s){seed_text}{episode_text}"
+
+
+def format_differences(found: Sequence[Difference]) -> str:
+    """a − b per metric, with its interval; * where the interval excludes 0."""
+    pairs: dict[tuple[str, str], dict[str, Difference]] = {}
+    for d in found:
+        pairs.setdefault((d.a, d.b), {})[d.metric] = d
+    header = "| Difference | " + " | ".join(title for _, title in COLUMNS) + " |"
+    lines = [header, "| --- | " + " | ".join("---:" for _ in COLUMNS) + " |"]
+    for (a, b), by_metric in pairs.items():
+        cells = []
+        for key, _ in COLUMNS:
+            d = by_metric.get(key)
+            if d is None:
+                cells.append(MISSING)
+                continue
+            mark = " *" if d.significant else ""
+            low, high = percent(d.interval.low), percent(d.interval.high)
+            cells.append(f"{percent(d.estimate)} [{low}, {high}]{mark}")
+        lines.append(f"| {a} − {b} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def summary_sentence(rows: Sequence[MethodRow], found: Sequence[Difference]) -> str:
+    """One sentence from the numbers: who forgets most, who keeps, who ends highest, and
+    whether each comparison's interval separates."""
+    def diff(a: str, b: str, key: str) -> Difference | None:
+        for d in found:
+            if d.metric == key and {d.a, d.b} == {a, b}:
+                return d
+        return None
+
+    def separated(a: str, b: str, key: str) -> bool:
+        d = diff(a, b, key)
+        return d is not None and d.significant
+
+    streams = [r for r in rows if r.mean("nbt") is not None]
+    parts = []
+    if len(streams) >= 2:
+        worst = max(streams, key=lambda r: r.mean("nbt") or 0.0)
+        others = [r for r in streams if r is not worst]
+        kept = ", ".join(
+            f"{r.method} {percent(r.mean('nbt') or 0.0)}"
+            + (" (separated)" if separated(r.method, worst.method, "nbt") else " (not separated)")
+            for r in others
+        )
+        parts.append(
+            f"{worst.method} forgets most (NBT {percent(worst.mean('nbt') or 0.0)}; {kept})"
+        )
+    # Among continual methods when there are several: a single-stage run is the upper bound.
+    finals = streams if len(streams) >= 2 else [r for r in rows if r.mean("final_sr") is not None]
+    if len(finals) >= 2:
+        ranked = sorted(finals, key=lambda r: r.mean("final_sr") or 0.0, reverse=True)
+        best, second = ranked[0], ranked[1]
+        gap = "separated from" if separated(best.method, second.method, "final_sr") else (
+            "not separated from"
+        )
+        parts.append(
+            f"{best.method} ends highest (Final SR {percent(best.mean('final_sr') or 0.0)}, "
+            f"{gap} {second.method} at {percent(second.mean('final_sr') or 0.0)})"
+        )
+    if not parts:
+        return ""
+    return "In these runs " + ", and ".join(parts) + " (95 % intervals).\n"
 
 
 def format_table(runs: Sequence[RunSummary]) -> str:
-    """The markdown table: Method | FWT ↑ | NBT ↓ | AUC ↑ | Final SR ↑, one row per method."""
+    """The markdown tables: Method | FWT ↑ | NBT ↓ | AUC ↑ | Final SR ↑, one row per method with
+    means and 95 % intervals; then the pairwise differences; then one sentence."""
     header = "| Method | " + " | ".join(title for _, title in COLUMNS) + " |"
     rule = "| --- | " + " | ".join("---:" for _ in COLUMNS) + " |"
     lines = [header, rule]
-    groups = group_by_method(runs)
-    for method, members in groups.items():
-        cells = [format_cell([m.metrics[key] for m in members]) for key, _ in COLUMNS]
-        lines.append(f"| {method} | " + " | ".join(cells) + " |")
-    notes = []
-    for method, members in groups.items():
-        seeds = [str(m.seed) for m in members if m.seed is not None]
-        seed_text = f" (seeds {', '.join(seeds)})" if seeds else ""
-        notes.append(f"{method}: {len(members)} run(s){seed_text}")
+    rows = method_rows(runs)
+    for row in rows:
+        cells = [
+            format_cell(
+                [m.metrics[key] for m in row.runs],
+                row.intervals[key] if row.intervals else None,
+            )
+            for key, _ in COLUMNS
+        ]
+        lines.append(f"| {row.method} | " + " | ".join(cells) + " |")
+    notes = "; ".join(_seeds_note(row) for row in rows)
+    text = "\n".join(lines) + "\n\n"
+    text += f"Mean over runs [95 % bootstrap interval over episodes and runs]. {notes}.\n"
+    counted = {
+        row.method: [m.counts for m in row.runs if m.counts is not None]
+        for row in rows
+        if row.intervals is not None
+    }
+    found = differences(counted) if len(counted) >= 2 else []  # type: ignore[arg-type]
+    if found:
+        text += "\n" + format_differences(found)
+        text += "\n* the 95 % interval of the difference excludes 0.\n"
+    sentence = summary_sentence(rows, found)
+    if sentence:
+        text += "\n" + sentence
+    heatmaps = [str(r.path / PLOTS) for r in runs if (r.path / PLOTS).exists()]
+    if heatmaps:
+        text += "\nR heatmaps: " + ", ".join(heatmaps) + "\n"
     incomplete = [str(r.path) for r in runs if not r.complete]
-    text = "\n".join(lines) + "\n\n" + "Mean ± std over runs. " + "; ".join(notes) + ".\n"
     if incomplete:
         text += "Still training (metrics of the stages so far): " + ", ".join(incomplete) + "\n"
     return text

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from evaluate.errors import EvaluateError
+from evaluate.intervals import LEVEL, RESAMPLES, SEED, CellCounts, metric_intervals
 from evaluate.metrics import continual_metrics
 from evaluate.policy import DEFAULT_LOADER, ChunkPolicy, PolicyFactory
 from evaluate.pool import EpisodeJob, EpisodeResult, run_jobs
@@ -41,13 +42,16 @@ Progress = Callable[[str], None]
 
 @dataclass(frozen=True)
 class EvalSettings:
-    """How to evaluate. episodes: per task (the paper uses 50); workers: processes;
+    """How to evaluate. episodes: per task (the paper uses 50); final_episodes: per task at the
+    run's last stage instead (None: `episodes`), which fixes Final SR and every task's last term
+    of NBT and AUC, so more episodes there narrow those intervals most; workers: processes;
     exec_steps: k actions per chunk (None = the whole chunk H); video_episodes: the first n
     episodes of each task are filmed; save_states: keep every episode's sim states (anchors);
     device: where the policy runs; loader: `module:callable` that loads a stage's policy;
     threads: torch threads per process while the policy runs (see `evaluate.threads`)."""
 
     episodes: int = 20
+    final_episodes: int | None = None
     workers: int = 1
     exec_steps: int | None = None
     video_episodes: int = 0
@@ -59,10 +63,18 @@ class EvalSettings:
     def __post_init__(self) -> None:
         if self.episodes < 1:
             raise EvaluateError(f"episodes must be >= 1, got {self.episodes}")
+        if self.final_episodes is not None and self.final_episodes < 1:
+            raise EvaluateError(f"final episodes must be >= 1, got {self.final_episodes}")
         if self.exec_steps is not None and self.exec_steps < 1:
             raise EvaluateError(f"exec steps must be >= 1, got {self.exec_steps}")
         if self.video_episodes < 0:
             raise EvaluateError(f"video episodes must be >= 0, got {self.video_episodes}")
+
+    def episodes_at(self, stage: int, stages: int) -> int:
+        """Episodes per task at `stage` of a run of `stages` stages."""
+        if stage == stages - 1 and self.final_episodes is not None:
+            return self.final_episodes
+        return self.episodes
 
     def identity(self) -> dict[str, Any]:
         """The settings an episode's result depends on; a resume must match them."""
@@ -202,6 +214,7 @@ def evaluate_stage(
     _check_checkpoint(folder, digest, stage, progress)
     _check_settings(folder, settings, restart)
     tasks = run.tasks_seen(stage)
+    episodes = settings.episodes_at(stage, len(run.stages))
     done = {task: _stored(folder, task) for task in tasks}
     jobs = [
         EpisodeJob(
@@ -217,12 +230,13 @@ def evaluate_stage(
             else None,
         )
         for task in tasks
-        for episode in range(settings.episodes)
+        for episode in range(episodes)
         if episode not in done[task]
     ]
     factory = PolicyFactory(run_dir, stage, settings.device, settings.loader)
     if progress and jobs:
         progress(f"stage {stage}: {len(jobs)} episodes to run over {len(tasks)} task(s)")
+    total = len(tasks) * episodes
     for result in run_jobs(
         factory, jobs, settings.workers, policy=policy, threads=settings.threads
     ):
@@ -230,11 +244,16 @@ def evaluate_stage(
         done[result.task][result.episode] = result
         if progress:
             outcome = "success" if result.success else "failure"
-            progress(f"stage {stage} {result.task} episode {result.episode}: {outcome}")
+            finished = [r for results in done.values() for r in results.values()]
+            wins = sum(r.success for r in finished)
+            progress(
+                f"stage {stage} {result.task} episode {result.episode}: {outcome} "
+                f"({len(finished)}/{total} episodes, {wins} successes)"
+            )
     stage_result = StageResult(
         stage,
         tuple(
-            _task_result(task, [done[task][e] for e in range(settings.episodes)])
+            _task_result(task, [done[task][e] for e in range(episodes)])
             for task in tasks
         ),
     )
@@ -245,26 +264,27 @@ def evaluate_stage(
             "checkpoint": str(run.checkpoint(stage)),
             "checkpoint_sha256": digest,
             "settings": settings.identity(),
-            "episodes": settings.episodes,
+            "episodes": episodes,
             "tasks": {r.task: r.to_json() for r in stage_result.tasks},
         },
     )
     return stage_result
 
 
-def success_matrix(
-    run: RunInfo, results: Sequence[StageResult]
-) -> tuple[np.ndarray, list[str], list[int]]:
-    """R (stages, tasks) with NaN before a task's introduction; the task order; and each
-    task's introduction stage. `results` are consecutive stages from stage 0."""
+def cell_counts(run: RunInfo, results: Sequence[StageResult]) -> tuple[CellCounts, list[str]]:
+    """Successes and episodes per cell of R (NaN before a task's introduction), and the task
+    order. `results` are consecutive stages from stage 0."""
     tasks = [t for t in run.tasks if t in run.tasks_seen(len(results) - 1)]
     introduced = [run.introduced()[t] for t in tasks]
-    matrix = np.full((len(results), len(tasks)), np.nan)
+    successes = np.full((len(results), len(tasks)), np.nan)
+    episodes = np.full((len(results), len(tasks)), np.nan)
     for row, result in enumerate(results):
+        by_task = {r.task: r for r in result.tasks}
         for column, task in enumerate(tasks):
             if introduced[column] <= row:
-                matrix[row, column] = result.rate(task)
-    return matrix, tasks, introduced
+                successes[row, column] = by_task[task].successes
+                episodes[row, column] = by_task[task].episodes
+    return CellCounts(successes, episodes, tuple(introduced)), tasks
 
 
 def _nullable(matrix: np.ndarray) -> list[list[float | None]]:
@@ -275,8 +295,10 @@ def metrics_document(
     run: RunInfo, results: Sequence[StageResult], settings: EvalSettings
 ) -> dict[str, Any]:
     """The content of metrics.json for consecutive stage results from stage 0."""
-    matrix, tasks, introduced = success_matrix(run, results)
+    counts, tasks = cell_counts(run, results)
+    matrix, introduced = counts.rates, list(counts.introduced)
     metrics = continual_metrics(matrix, introduced, tasks)
+    intervals = metric_intervals([counts])
     last = results[-1]
     return {
         "method": run.method,
@@ -287,11 +309,17 @@ def metrics_document(
         "introduced": introduced,
         "R": _nullable(matrix),
         "metrics": metrics.as_dict(),
+        # 95 % percentile bootstrap over the episodes of every cell (evaluate.intervals)
+        "intervals": {key: value.to_json() for key, value in intervals.items()},
+        "bootstrap": {"resamples": RESAMPLES, "seed": SEED, "level": LEVEL},
+        "successes": _nullable(counts.successes),
+        "episode_counts": _nullable(counts.episodes),
         "per_task": {
             t.task: {"stage": t.stage, "fwt": t.fwt, "nbt": t.nbt, "auc": t.auc, "final": t.final}
             for t in metrics.per_task
         },
         "episodes": settings.episodes,
+        "final_episodes": settings.episodes_at(len(run.stages) - 1, len(run.stages)),
         "exec_steps": settings.exec_steps,
         "seeds": {r.task: list(r.seeds) for r in last.tasks},
     }

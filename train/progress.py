@@ -59,7 +59,7 @@ class StageLog:
         self._done = done
         now = self.clock()
         if now - self._last >= self.every_s and done < self.total:
-            self._loss = float(loss)
+            self._loss = loss.item() if isinstance(loss, torch.Tensor) else float(loss)
             self._last = now
             self.write(self._line(now))
 

@@ -9,8 +9,10 @@ from evaluate.alpha import (
     FAR,
     alpha_profile,
     analyse_alpha,
+    boundary_profile,
     distance_to_transition,
     relative_decrease,
+    skill_normalised,
     split_alpha,
     transition_frames,
 )
@@ -73,3 +75,39 @@ def test_analyse_alpha_pools_episodes_and_layers() -> None:
     assert result.split.near == pytest.approx(0.5) and result.split.inside == pytest.approx(0.7)
     assert result.per_layer == pytest.approx((0.5, 0.0))
     assert result.profile.tolist() == pytest.approx([0.5, 0.5, 0.5])
+
+
+def _two_skill_episode(length: int, switch: int) -> DemoEpisode:
+    segment_start, boundary = _segments([0, switch], ["start", "gripper"], length)
+    skill = np.where(np.arange(length) < switch, 0, 1)
+    return DemoEpisode(
+        episode_id="e", task="lift", instruction="", frame_index=np.arange(length), images={},
+        state=np.zeros((length, 15), np.float32), segment_start=segment_start,
+        boundary=tuple(boundary), skill_id=skill,
+    )
+
+
+def test_values_are_normalised_within_their_own_skill() -> None:
+    # skill 0 runs at 1, skill 1 at 3: both read 1 after normalising, so levels do not mix
+    out = skill_normalised([np.array([1.0, 1.0, 3.0, 3.0])], [np.array([0, 0, 1, 1])])
+    assert out[0].tolist() == [1.0, 1.0, 1.0, 1.0]
+    flat = skill_normalised([np.array([0.0, 0.0])], [np.array([0, 0])])
+    assert np.isnan(flat[0]).all()  # a skill whose mean is 0 has no scale
+
+
+def test_boundary_profile_finds_a_rise_at_the_transition_and_none_on_a_flat_signal() -> None:
+    episodes = [_two_skill_episode(40, switch) for switch in (18, 20, 22)]
+    flat = [np.where(e.skill_id == 0, 1.0, 4.0) for e in episodes]  # a level per skill
+    profile, rows = boundary_profile(flat, episodes, window=10)
+    assert rows.shape == (3, 21) and profile.transitions == 3
+    assert profile.rise == 0.0 and profile.rise_interval.to_json() == [0.0, 0.0]
+    bumped = []
+    for e, values in zip(episodes, flat, strict=True):
+        switch = int(np.flatnonzero(e.skill_id == 1)[0])
+        values = values.copy()
+        values[switch - 1 : switch + 2] *= 1.5  # the frames at the boundary, 50 % up
+        bumped.append(values)
+    profile, _ = boundary_profile(bumped, episodes, window=10)
+    at = profile.mean[10]  # offset 0, over its skill's mean
+    assert at > 1.3 and profile.mean[0] < 1.0 and profile.mean[-1] < 1.0
+    assert profile.rise > 0 and profile.rise_interval.low > 0  # separated from no rise

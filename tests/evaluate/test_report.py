@@ -1,4 +1,4 @@
-"""`sce-report`: the paper's table, grouped by method, mean ± std over seeds."""
+"""`sce-report`: the paper's table, grouped by method, means with 95 % intervals."""
 
 from __future__ import annotations
 
@@ -10,25 +10,47 @@ from typer.testing import CliRunner
 
 from evaluate.cli import report_app
 from evaluate.errors import EvaluateError
+from evaluate.intervals import Interval
 from evaluate.report import format_cell, report
 from tests.evaluate.helpers import make_run
 
 
 def _evaluated(root: Path, name: str, method: str, seed: int, metrics: dict[str, float | None],
-               via_config: bool = False) -> Path:
+               via_config: bool = False, matrix: list[list[float | None]] | None = None) -> Path:
     run = make_run(root / name, [["lift"], ["stack"]], method=None if via_config else method,
                    seed=seed)
     if via_config:
         (run / "config.yaml").write_text(f"method: {method}\nseed: {seed}\nlr: 0.001\n")
-    (run / "metrics.json").write_text(json.dumps({"metrics": metrics, "complete": True}))
+    document: dict[str, object] = {"metrics": metrics, "complete": True}
+    if matrix is not None:  # as sce-eval writes it before per-cell counts were stored
+        document.update(R=matrix, introduced=[0, 1], episodes=10)
+    (run / "metrics.json").write_text(json.dumps(document))
     return run
 
 
 def test_cells_are_percentages_with_one_decimal() -> None:
     assert format_cell([0.834]) == "83.4"
-    assert format_cell([0.8, 0.9]) == "85.0 ± 7.1"  # sample std of 80 and 90
+    assert format_cell([0.8, 0.9]) == "85.0"  # the mean over runs
+    assert format_cell([0.8], Interval(0.7, 0.9)) == "80.0 [70.0, 90.0]"
     assert format_cell([-0.063]) == "-6.3"
     assert format_cell([None]) == "–" and format_cell([0.5, None]) == "–"
+
+
+def test_intervals_and_significant_differences_come_from_the_episodes(tmp_path: Path) -> None:
+    keep = [[1.0, None], [1.0, 1.0]]  # 10/10 everywhere: no forgetting, a point interval
+    forget = [[1.0, None], [0.0, 1.0]]  # lift forgotten completely after stage 2
+    runs = [
+        _evaluated(tmp_path, "er", "er", 0,
+                   {"fwt": 1.0, "nbt": 0.0, "auc": 1.0, "final_sr": 1.0}, matrix=keep),
+        _evaluated(tmp_path, "seq", "sequential", 0,
+                   {"fwt": 1.0, "nbt": 0.5, "auc": 0.75, "final_sr": 0.5}, matrix=forget),
+    ]
+    table = report(runs)
+    assert "| er | 100.0 [100.0, 100.0] | 0.0 [0.0, 0.0] |" in table
+    assert "| er − sequential | 0.0 [0.0, 0.0] | -50.0 [-50.0, -50.0] * |" in table
+    assert "sequential forgets most (NBT 50.0; er 0.0 (separated))" in table
+    assert "er ends highest (Final SR 100.0, separated from sequential at 50.0)" in table
+    assert "10 episodes per cell" in table
 
 
 def test_table_groups_runs_by_method(tmp_path: Path) -> None:
@@ -47,7 +69,7 @@ def test_table_groups_runs_by_method(tmp_path: Path) -> None:
     assert lines[0] == "| Method | FWT ↑ | NBT ↓ | AUC ↑ | Final SR ↑ |"
     assert lines[1] == "| --- | ---: | ---: | ---: | ---: |"
     assert lines[2] == "| sequential | 56.7 | 50.0 | 27.2 | 6.7 |"
-    assert lines[3] == "| sce | 85.0 ± 7.1 | 1.0 ± 1.4 | 82.5 ± 3.5 | 85.0 ± 7.1 |"
+    assert lines[3] == "| sce | 85.0 | 1.0 | 82.5 | 85.0 |"  # no episode counts: no interval
     assert lines[4] == "| multitask | – | – | – | 70.0 |"
     assert "sce: 2 run(s) (seeds 0, 1)" in table
 

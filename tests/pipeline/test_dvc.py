@@ -36,7 +36,7 @@ def project(tmp_path_factory: pytest.TempPathFactory) -> Path:
                                     adapter_dim=4, transition_experts=2)
     params["train"]["optim"].update(steps_per_stage=3, batch_size=8, warmup_steps=1)
     params["train"]["threads"] = 1
-    params["evaluate"].update(episodes=1, workers=1)
+    params["evaluate"].update(episodes=1, final_episodes=1, workers=1)
     params["runs"] = {"er-s0": {"method": "er", "seed": 0}, "sce-s0": {"method": "sce", "seed": 0}}
     (root / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     subprocess.run(["git", "init", "-q"], cwd=root, check=True)
