@@ -9,6 +9,7 @@ B-frames are off, so decode order is presentation order and the first frame's ti
 from __future__ import annotations
 
 import logging
+import os
 from fractions import Fraction
 from pathlib import Path
 from types import TracebackType
@@ -60,8 +61,10 @@ class VideoEncoder:
                 f"{path}: {width}x{height} frames need even sides for yuv420p; "
                 "export with --pix-fmt yuv444p"
             )
-        # FFmpeg logs every encoder's settings at INFO; keep the progress bar readable.
+        # FFmpeg logs every encoder's settings at INFO and SVT-AV1 prints its own banner to
+        # stderr unless SVT_LOG says otherwise; keep the progress bar readable.
         logging.getLogger("libav").setLevel(logging.WARNING)
+        os.environ.setdefault("SVT_LOG", "1")
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
         self.height, self.width = height, width
