@@ -327,8 +327,10 @@ def run_command(
         str | None,
         typer.Option(
             help="observation.state: robot (eef pose, gripper, joints; "
-            "the default) or robot+objects (then each demo's object "
-            "observation, HDF5 obs/object, which every demo must have)."
+            "the default), robot+objects (then each demo's object "
+            "observation, HDF5 obs/object, which every demo must have) or eef (eef pose "
+            "and gripper only, and only the cameras named by --cameras: the layout every "
+            "recording has, for a folder that mixes HDF5 and ROS recordings)."
         ),
     ] = None,
     embedder_path: Annotated[

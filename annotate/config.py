@@ -27,8 +27,9 @@ from annotate.segment_config import SegmentConfig
 from skillbase import DEFAULT_THRESHOLD
 
 Executor = Literal["local", "ray"]
-# `observation.state` modes (the same names as `sce-sim record --state`).
-STATE_MODES = ("robot", "robot+objects")
+# `observation.state` modes (the first two as `sce-sim record --state` names them; "eef" is
+# the layout every reader gives, for folders that mix recordings of different layouts).
+STATE_MODES = ("robot", "robot+objects", "eef")
 # Pipeline settings that change how a run executes, not what it writes (a resumed run may
 # change them).
 EXECUTION_SETTINGS = ("workers", "executor", "ray_address", "skip_bad")
@@ -47,8 +48,10 @@ class PipelineConfig:
     cameras: cameras to store (None: every camera of the first episode).
     skip_bad: record unreadable inputs with their reason and go on.
     format: force one input format (None: detect).
-    state: what `observation.state` holds: "robot" (eef pose, gripper, joints) or
-        "robot+objects" (followed by each demo's object observation, HDF5 `obs/object`).
+    state: what `observation.state` holds: "robot" (eef pose, gripper, joints),
+        "robot+objects" (followed by each demo's object observation, HDF5 `obs/object`) or
+        "eef" (eef pose and gripper only, and only the cameras named in `cameras`: the layout
+        every recording has, so that one run annotates a folder mixing HDF5 and ROS files).
     """
 
     workers: int = 1

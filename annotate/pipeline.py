@@ -163,11 +163,30 @@ class _Run:
         if self.manifest.layout is None:
             self.manifest.layout = layout
         elif layout != self.manifest.layout:
-            raise AnnotateError(
-                f"{episode.source.path} episode {episode.source.key}: its layout "
-                f"({layout.to_json()}) differs from the shards' ({self.manifest.layout.to_json()})"
-            )
+            raise AnnotateError(self.misfit(episode, layout))
         return layout
+
+    def misfit(self, episode: PreparedEpisode, layout: Layout) -> str:
+        """Why an episode's layout cannot join the shards, and the two ways on."""
+        assert self.manifest.layout is not None
+        ours, theirs = layout.to_json(), self.manifest.layout.to_json()
+        differs = ", ".join(k for k in ours if ours[k] != theirs[k])
+        return (
+            f"{episode.source.path} episode {episode.source.key}: its layout differs from the "
+            f"shards' in {differs} ({ours} against {theirs}); annotate it into another --out, "
+            f"or annotate the whole folder into a new --out with --state eef (eef pose and "
+            f"gripper only, the cameras named by --cameras), or pass --skip-bad to leave it out"
+        )
+
+    def check_layouts(self, episodes: tuple[PreparedEpisode, ...]) -> str | None:
+        """The reason an input cannot join the shards (its first misfit episode), or None."""
+        for episode in episodes:
+            layout = Layout(
+                episode.state_names, int(episode.action.shape[1]), tuple(episode.images)
+            )
+            if self.manifest.layout is not None and layout != self.manifest.layout:
+                return self.misfit(episode, layout)
+        return None
 
     def add(self, episode: PreparedEpisode) -> PreparedEpisode:
         """Ground the episode's segments (stream order), assign skills, buffer its rows.
@@ -431,6 +450,10 @@ def _work(
         try:
             for prepared in results:
                 summary.duplicates += prepared.known
+                # A whole input whose layout cannot join is an unusable input (--skip-bad).
+                misfit = run.check_layouts(prepared.episodes)
+                if misfit is not None:
+                    prepared = dataclasses.replace(prepared, episodes=(), error=misfit)
                 for episode in prepared.episodes:
                     if episode.episode_id in seen:  # a copy of an input earlier in this run
                         summary.duplicates += 1

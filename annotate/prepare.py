@@ -138,18 +138,20 @@ def _views(demo: Demo, result: SegmentResult, key_frames: int) -> tuple[SegmentV
 def prepare_demo(demo: Demo, config: AnnotateConfig) -> PreparedEpisode:
     """Phase 1 and encoding of one canonical demo."""
     result = segment(demo, config.segment)
-    cameras = config.pipeline.cameras
-    chosen = sorted(demo.images) if cameras is None else list(cameras)
+    cameras, mode = config.pipeline.cameras, config.pipeline.state
+    every = [] if mode == "eef" else sorted(demo.images)  # "eef": only the cameras named
+    chosen = every if cameras is None else list(cameras)
     missing = [c for c in chosen if c not in demo.images]
     if missing:
         raise BadInputError(
             demo.source.path, f"no camera {missing} (has {sorted(demo.images)})",
             episode=demo.source.key,
         )
-    joints = demo.joints if demo.joints is not None else np.zeros((demo.length, 0), np.float32)
+    joints = demo.joints if demo.joints is not None and mode != "eef" else None
+    joints = joints if joints is not None else np.zeros((demo.length, 0), np.float32)
     parts = [demo.eef_pos, demo.eef_quat, demo.gripper[:, None], joints]
     object_names: tuple[str, ...] = ()
-    if config.pipeline.state == "robot+objects":
+    if mode == "robot+objects":
         if demo.objects is None:
             raise BadInputError(
                 demo.source.path,

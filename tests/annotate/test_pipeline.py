@@ -11,6 +11,7 @@ import hashlib
 import json
 import random
 import re
+import shutil
 import signal
 import subprocess
 import threading
@@ -766,6 +767,34 @@ def test_sync_warnings_reach_the_summary_and_the_manifest(tmp_path: Path) -> Non
     (episode,) = manifest(tmp_path / "shards")["episodes"]
     warnings = " ".join(episode["sync_warnings"])
     assert f"{pose}: 1 out-of-order stamps" in warnings and f"{pose}: 1 duplicate" in warnings
+
+
+def test_a_folder_mixing_layouts_fails_early_skips_or_shares_the_eef_layout(
+    tmp_path: Path
+) -> None:
+    """A real HDF5 teleoperation demo (no cameras, no joints) beside a recorded MCAP (two
+    cameras, seven joints): the plain run names the ways on and blocks nothing; --skip-bad
+    leaves the MCAP out; --state eef annotates both into one layout."""
+    from tests.annotate.readers import ros_fixtures as fx
+
+    demos = tmp_path / "demos"
+    demos.mkdir()
+    shutil.copy2(REPO / "tests" / "data" / "robosuite-human" / "rs101_panda_lift.hdf5",
+                 demos / "a_lift.hdf5")
+    mcap = fx.write_mcap(fx.stream(), demos / "b_lift_000.mcap")
+    out = tmp_path / "shards"
+    failed = invoke(demos, "--out", out, "--quiet", code=1)
+    assert str(mcap) in failed.stderr and "--state eef" in failed.stderr
+    assert "cameras" in failed.stderr and "state_names" in failed.stderr
+    assert not out.exists()  # nothing committed, nothing left
+    skipped = invoke(demos, "--out", out, "--skip-bad", "--quiet")
+    assert summary_value(skipped, "episodes") == "1"
+    assert summary_value(skipped, "inputs skipped") == "1" and str(mcap) in skipped.stderr
+    common = invoke(demos, "--out", tmp_path / "common", "--state", "eef", "--quiet")
+    assert summary_value(common, "episodes") == "2"
+    layout = manifest(tmp_path / "common")["layout"]
+    assert layout["cameras"] == [] and len(layout["state_names"]) == 8
+    assert layout["action_dim"] == ACTION_DIM
 
 
 def test_a_copied_input_is_annotated_once(recorded: dict[str, list[Path]], tmp_path: Path
