@@ -2,7 +2,9 @@
 
 Runs in LeRobot's virtualenv (lerobot_venv.sh), not the project's: it imports nothing of ours.
 
-    python lerobot_loader.py DATASET OUT.npz
+    python lerobot_loader.py DATASET OUT.npz [pyav|torchcodec]
+
+Exit status 77 when the asked decoding backend is not installed.
 
 OUT.npz holds every frame in dataset order, read through a torch DataLoader (batches of 16,
 no shuffle): the numeric features, the camera frames as uint8 (N, H, W, 3), and the strings
@@ -11,6 +13,7 @@ LeRobot adds (`task`, `subtask`) as arrays of str. No network: HF_HUB_OFFLINE is
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import subprocess
 import sys
@@ -37,11 +40,30 @@ def register_torchvision_schemas() -> None:
     register_torchvision_schemas.library = library  # type: ignore[attr-defined]  # keep alive
 
 
-def main(root: str, out: str) -> None:
+UNAVAILABLE = 77
+
+
+def backend_missing(backend: str) -> str | None:
+    """Why `backend` cannot decode here, or None. torchcodec loads FFmpeg's shared libraries
+    when imported, so it is imported, not just found."""
+    if backend != "torchcodec":
+        return None if importlib.util.find_spec("av") else "av is not installed"
+    try:
+        import torchcodec.decoders  # noqa: F401
+    except Exception as err:  # ImportError, or RuntimeError when FFmpeg's libraries are absent
+        return f"torchcodec cannot load: {err}"
+    return None
+
+
+def main(root: str, out: str, backend: str) -> None:
+    missing = backend_missing(backend)
+    if missing:
+        print(missing, file=sys.stderr)
+        raise SystemExit(UNAVAILABLE)
     register_torchvision_schemas()
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    dataset = LeRobotDataset("local/sce-export", root=root, video_backend="pyav")
+    dataset = LeRobotDataset("local/sce-export", root=root, video_backend=backend)
     loader = torch.utils.data.DataLoader(dataset, batch_size=16, shuffle=False, num_workers=0)
     columns: dict[str, list[np.ndarray]] = {}
     for batch in loader:
@@ -58,4 +80,4 @@ def main(root: str, out: str) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2])
+    main(sys.argv[1], sys.argv[2], sys.argv[3] if len(sys.argv) > 3 else "pyav")

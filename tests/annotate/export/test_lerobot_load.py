@@ -30,8 +30,10 @@ def lerobot_python() -> str | None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("prompt", ["instruction", "skill"])
-def test_lerobot_dataset_loads_the_export_offline(tmp_path: Path, prompt: str) -> None:
+@pytest.mark.parametrize(("prompt", "backend"), [
+    ("instruction", "pyav"), ("skill", "pyav"), ("instruction", "torchcodec")])
+def test_lerobot_dataset_loads_the_export_offline(tmp_path: Path, prompt: str,
+                                                  backend: str) -> None:
     python = lerobot_python()
     if python is None:
         pytest.skip("LeRobot is not installed (it pins torch < 2.11): run "
@@ -42,8 +44,10 @@ def test_lerobot_dataset_loads_the_export_offline(tmp_path: Path, prompt: str) -
     dump = tmp_path / "batch.npz"
     env = dict(os.environ, HF_HOME=str(tmp_path / "hf"), HF_HUB_OFFLINE="1",
                HF_DATASETS_OFFLINE="1")
-    result = subprocess.run([python, str(LOADER), str(out), str(dump)], env=env,
+    result = subprocess.run([python, str(LOADER), str(out), str(dump), backend], env=env,
                             capture_output=True, text=True, timeout=600, check=False)
+    if result.returncode == 77:
+        pytest.skip(f"{backend} is not installed beside LeRobot ({result.stderr.strip()})")
     assert result.returncode == 0, result.stderr[-3000:]
     got = np.load(dump)
     episodes = shards.episodes
