@@ -33,7 +33,7 @@ PolicyBuilder = Callable[[], ChunkPolicy]
 @dataclass(frozen=True)
 class EpisodeJob:
     """One evaluation episode to run. states/video: where to write its sim states (npz) or
-    its mp4, None for neither."""
+    its mp4, None for neither; max_steps: a step limit below the task horizon (None: none)."""
 
     task: str
     episode: int
@@ -41,6 +41,7 @@ class EpisodeJob:
     exec_steps: int | None = None
     states: Path | None = None
     video: Path | None = None
+    max_steps: int | None = None
 
 
 @dataclass(frozen=True)
@@ -120,6 +121,7 @@ class Worker:
             self.policy,
             job.seed,
             exec_steps=job.exec_steps,
+            max_steps=job.max_steps,
             record=job.states is not None,
             video=job.video,
         )
