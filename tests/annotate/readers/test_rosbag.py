@@ -283,3 +283,15 @@ def test_flipped_bytes_give_a_demo_or_a_one_line_error(
                 read_any(name, target, ReadOptions(salvage=salvage))
             except BadInputError as err:
                 assert "\n" not in str(err)
+
+
+def test_duplicate_and_out_of_order_header_stamps_are_reported(folder: Path) -> None:
+    """As the MCAP reader does: a repeated and a swapped pose stamp, sorted with warnings."""
+    pose, base = "/robot/eef_pose", fx.topics.BASE_TIME_NS
+    messages = fx.edit(fx.stream(), pose, [5], lambda m: fx.restamp(m, base + 6 * 50_000_000))
+    messages = fx.edit(messages, pose, [10], lambda m: fx.restamp(m, base + 11 * 50_000_000))
+    messages = fx.edit(messages, pose, [11], lambda m: fx.restamp(m, base + 10 * 50_000_000))
+    odd = read(ROSBAG2, fx.write_rosbag2(messages, folder / "odd_stamps" / "lift_000"))
+    warnings = " ".join(odd.sync.warnings)
+    assert f"{pose}: 1 out-of-order stamps" in warnings and f"{pose}: 1 duplicate" in warnings
+    assert np.all(np.diff(odd.timestamps) > 0)
