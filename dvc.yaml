@@ -4,7 +4,8 @@
 stages:
   record:
     cmd: >-
-      sce-sim record --tasks "${record.tasks}" --demos-per-task ${record.demos_per_task}
+      sce-sim record --tasks "${record.tasks},${record.pretrain_tasks}"
+      --demos-per-task ${record.demos_per_task}
       --image-size ${record.image_size} --cameras ${record.cameras} --format ${record.format}
       --seed ${record.seed} --state ${record.state} --out data/demos --work-dir data/work
     params: [record]
@@ -19,17 +20,18 @@ stages:
     outs: [data/shards]
 
   # One train and one evaluate stage per entry of `runs` (params.yaml): train@<name>,
-  # evaluate@<name>, the run folder data/runs/<name>. DVC deletes a stage's outputs before it
-  # reruns it; a recording, a run or an evaluation in progress lives in data/work/, so a killed
-  # `dvc repro` continues it (from the demos recorded, the last checkpoint, the episodes run)
-  # instead of starting it again.
+  # evaluate@<name>, the run folder data/runs/<name>; an entry's `options` are extra sce-train
+  # flags for that run alone (e.g. "--set model.train_routing=schedule"; "" for none). DVC
+  # deletes a stage's outputs before it reruns it; a recording, a run or an evaluation in
+  # progress lives in data/work/, so a killed `dvc repro` continues it (from the demos recorded,
+  # the last checkpoint, the episodes run) instead of starting it again.
   train:
     foreach: ${runs}
     do:
       cmd: >-
         sce-train --shards data/shards --tasks "${record.tasks}" --method ${item.method}
         --seed ${item.seed} --config params.yaml --config-section train
-        --out data/runs/${key} --work-dir data/work --quiet
+        --out data/runs/${key} --work-dir data/work --quiet ${item.options}
       deps: [data/shards]
       params: [train, record.tasks]
       outs:

@@ -19,6 +19,7 @@
 
 record:
   tasks: lift,stack,pick-place-can,pick-place-milk,pick-place-bread,pick-place-cereal,nut-assembly-round,nut-assembly-square,door
+  pretrain_tasks: ""   # recorded too, for runs with `--pretrain-tasks` in their options; "" none
   demos_per_task: 25
   image_size: 64
   cameras: agentview,eye_in_hand
@@ -62,19 +63,19 @@ evaluate:
 # Three seeds for the methods of the paper's main table, one for the ablations and the
 # multitask upper bound: 16 runs, seed 0 of the main table first.
 runs:
-  er-s0: {method: er, seed: 0}
-  sce-s0: {method: sce, seed: 0}
-  sequential-s0: {method: sequential, seed: 0}
-  task-moe-s0: {method: task-moe, seed: 0}
-  sce-no-csg-s0: {method: sce-no-csg, seed: 0}
-  sce-no-teb-s0: {method: sce-no-teb, seed: 0}
-  sce-no-eeb-s0: {method: sce-no-eeb, seed: 0}
-  multitask-s0: {method: multitask, seed: 0}
-  er-s1: {method: er, seed: 1}
-  sce-s1: {method: sce, seed: 1}
-  sequential-s1: {method: sequential, seed: 1}
-  task-moe-s1: {method: task-moe, seed: 1}
-  er-s2: {method: er, seed: 2}
-  sce-s2: {method: sce, seed: 2}
-  sequential-s2: {method: sequential, seed: 2}
-  task-moe-s2: {method: task-moe, seed: 2}
+  er-s0: {method: er, seed: 0, options: ""}
+  sce-s0: {method: sce, seed: 0, options: ""}
+  sequential-s0: {method: sequential, seed: 0, options: ""}
+  task-moe-s0: {method: task-moe, seed: 0, options: ""}
+  sce-no-csg-s0: {method: sce-no-csg, seed: 0, options: ""}
+  sce-no-teb-s0: {method: sce-no-teb, seed: 0, options: ""}
+  sce-no-eeb-s0: {method: sce-no-eeb, seed: 0, options: ""}
+  multitask-s0: {method: multitask, seed: 0, options: ""}
+  er-s1: {method: er, seed: 1, options: ""}
+  sce-s1: {method: sce, seed: 1, options: ""}
+  sequential-s1: {method: sequential, seed: 1, options: ""}
+  task-moe-s1: {method: task-moe, seed: 1, options: ""}
+  er-s2: {method: er, seed: 2, options: ""}
+  sce-s2: {method: sce, seed: 2, options: ""}
+  sequential-s2: {method: sequential, seed: 2, options: ""}
+  task-moe-s2: {method: task-moe, seed: 2, options: ""}

@@ -20,6 +20,7 @@ record:
     libero-goal.turn-on-the-stove,
     libero-goal.put-the-bowl-on-the-plate,
     libero-goal.put-the-wine-bottle-on-the-rack
+  pretrain_tasks: ""   # recorded too, for runs with `--pretrain-tasks` in their options; "" none
   # Scripted-expert demos from the last fixed initial states (40-49); evaluation episode i
   # starts from state i, so evaluation never starts where a demo did.
   demos_per_task: 10
@@ -64,6 +65,6 @@ evaluate:
 
 # One seed each: a run takes ~30 min here (docs/RESULTS.md).
 runs:
-  sequential-s0: {method: sequential, seed: 0}
-  er-s0: {method: er, seed: 0}
-  sce-s0: {method: sce, seed: 0}
+  sequential-s0: {method: sequential, seed: 0, options: ""}
+  er-s0: {method: er, seed: 0, options: ""}
+  sce-s0: {method: sce, seed: 0, options: ""}

@@ -5,6 +5,7 @@
 
 record:
   tasks: lift,stack,pick-place-can   # recorded, and learned one stage per task in this order
+  pretrain_tasks: ""   # recorded too, for runs with `--pretrain-tasks` in their options; "" none
   demos_per_task: 10
   image_size: 64                     # 64 px trains ~2x faster than 84 px on the CPU
   cameras: agentview,eye_in_hand
@@ -51,6 +52,6 @@ evaluate:
 # and evaluate@<name>, the folder data/runs/<name>. `sce-report` averages runs of a method
 # over their seeds.
 runs:
-  sequential-s0: {method: sequential, seed: 0}
-  er-s0: {method: er, seed: 0}
-  sce-s0: {method: sce, seed: 0}
+  sequential-s0: {method: sequential, seed: 0, options: ""}
+  er-s0: {method: er, seed: 0, options: ""}
+  sce-s0: {method: sce, seed: 0, options: ""}

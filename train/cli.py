@@ -95,6 +95,15 @@ def main(
             "first (a stand-in for a pretrained VLA)."
         ),
     ] = None,
+    pretrain_tasks: Annotated[
+        str | None,
+        typer.Option(
+            help="Comma-separated tasks to pretrain the backbone on first, from "
+            "--pretrain-shards or else from --shards (which then hold a pretraining corpus "
+            "beside the stream; the stream's tasks come from --tasks). Must not overlap the "
+            "stream."
+        ),
+    ] = None,
     eval_episodes: Annotated[
         int, typer.Option(help="Closed-loop episodes per seen task after every stage (0: none).")
     ] = 0,
@@ -143,9 +152,10 @@ def main(
         if work_dir is not None and int(os.environ.get("WORLD_SIZE", "1")) > 1:
             raise TrainError("--work-dir is for single-process runs, not under torchrun")
         stage_tasks = [t.strip() for t in tasks.split(",") if t.strip()] if tasks else None
+        pretrain = [t.strip() for t in (pretrain_tasks or "").split(",") if t.strip()] or None
         work = None
         if work_dir is not None:
-            key = fingerprint(resolved, shards, stage_tasks, stages, pretrain_shards)
+            key = fingerprint(resolved, shards, stage_tasks, stages, pretrain_shards, pretrain)
             work, resume = work_folder(work_dir, target, key)
             if resume:
                 typer.echo(f"sce-train: continuing the interrupted run in {work}", err=True)
@@ -164,6 +174,7 @@ def main(
                 resume=resume,
                 continue_run=continue_run is not None,
                 pretrain_shards=pretrain_shards,
+                pretrain_tasks=pretrain,
                 after_stage=after,
                 progress=not quiet,
             )

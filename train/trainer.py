@@ -56,6 +56,7 @@ class TrainRequest:
     resume: bool = False
     continue_run: bool = False
     pretrain_shards: Path | None = None
+    pretrain_tasks: list[str] | None = None  # of pretrain_shards (default: --shards), else all
     after_stage: StageCallback | None = None
     progress: bool = True
 
@@ -393,23 +394,35 @@ def _image_size(config: TrainConfig, episodes: list[Episode], cameras: tuple[str
     return int(decode_jpeg(episodes[0].images[cameras[0]][0], None).shape[1])
 
 
-def _pretrain(request: TrainRequest, context: DistContext, run: RunDir, state: RunState) -> None:
-    """Train the backbone on a disjoint set of tasks first (standing in for a pretrained VLA)."""
-    assert request.pretrain_shards is not None
+def _pretrain(
+    request: TrainRequest,
+    context: DistContext,
+    run: RunDir,
+    state: RunState,
+    stream: set[str],
+) -> None:
+    """Train the backbone on a disjoint set of tasks first (standing in for a pretrained VLA):
+    every task of `pretrain_shards`, or the `pretrain_tasks` of those shards (or of the stream's
+    own shards, when they hold the pretraining corpus too)."""
+    source = request.pretrain_shards or request.shards
     if run.pretrain.exists():
         data = load_checkpoint(run.pretrain, context.device)
         state.policy.load_state_dict(data["model"], strict=False)
         _carry_normalizer(request.config, state, data.get("normalizer"))
         return
-    index = open_shards(request.pretrain_shards)
-    overlap = set(index.task_order) & {t for t in open_shards(request.shards).task_order}
+    index = open_shards(source)
+    tasks = list(request.pretrain_tasks or index.task_order)
+    unknown = [t for t in tasks if t not in index.task_order]
+    if unknown:
+        raise TrainError(f"{source}: no pretraining task {', '.join(unknown)} in the shards")
+    overlap = set(tasks) & stream
     if overlap:
         raise TrainError(
-            f"{request.pretrain_shards}: pretraining tasks overlap the stream "
-            f"({', '.join(sorted(overlap))})"
+            f"{source}: pretraining tasks overlap the stream ({', '.join(sorted(overlap))})"
         )
     spec = state.policy.spec
-    episodes = read_episodes(index, list(index.episodes), spec.cameras)
+    refs = [e for e in index.episodes if e.task in tasks]
+    episodes = read_episodes(index, refs, spec.cameras)
     # Pretraining fits the shared backbone only: its skill ids belong to another skill base,
     # and the adapters are the continual learner's, so they start at the stream.
     backbone = SCEPolicy(dataclasses.replace(spec, adapter="none")).to(context.device)
@@ -419,7 +432,7 @@ def _pretrain(request: TrainRequest, context: DistContext, run: RunDir, state: R
     if context.main:
         save_checkpoint(
             run.pretrain,
-            {**_payload(temp, PRETRAIN_STAGE, index), "pretrain_tasks": list(index.task_order)},
+            {**_payload(temp, PRETRAIN_STAGE, index), "pretrain_tasks": tasks},
         )
     context.barrier()
     state.policy.load_state_dict(backbone.state_dict(), strict=False)
@@ -480,9 +493,13 @@ def train(request: TrainRequest) -> RunDir:
             )
             torch.manual_seed(config.seed)
             state = RunState(SCEPolicy(spec).to(context.device), Registry(), Registry())
-            if request.pretrain_shards is not None:
-                _pretrain(request, context, run, state)
-                plan.pretrain = {"shards": str(request.pretrain_shards.resolve())}
+            if request.pretrain_shards is not None or request.pretrain_tasks:
+                stream = {t for s in plan.stages for t in s.tasks}
+                _pretrain(request, context, run, state, stream)
+                source = request.pretrain_shards or request.shards
+                plan.pretrain = {"shards": str(source.resolve())}
+                if request.pretrain_tasks:
+                    plan.pretrain["tasks"] = list(request.pretrain_tasks)
                 if context.main:
                     plan.save(run.plan)
         label = f"stage {stage.index + 1}/{len(plan.stages)} {'+'.join(stage.tasks)}"

@@ -27,10 +27,13 @@ def fingerprint(
     stage_tasks: list[str] | None = None,
     stages_file: Path | None = None,
     pretrain_shards: Path | None = None,
+    pretrain_tasks: list[str] | None = None,
 ) -> str:
     """16 hex digits naming everything that decides a run's result."""
     digest = hashlib.sha256(dump_config(config).encode())
     digest.update(repr(stage_tasks).encode())
+    if pretrain_tasks:  # only when given, so the keys of runs without it stay what they were
+        digest.update(repr(pretrain_tasks).encode())
     for path in (shards / "manifest.json", stages_file, pretrain_shards):
         if path is not None and path.is_dir():
             path = path / "manifest.json"

@@ -90,9 +90,24 @@ _LIBERO_OBS = {"ee_pos", "ee_ori", "ee_states", "gripper_states", "joint_states"
 _ROBOT0_OBS = {"robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos"}
 
 
+_TRUNCATED = re.compile(r"truncated file: eof = (\d+),.*stored_eof = (\d+)")
+
+
 def reason(err: BaseException) -> str:
-    """An exception as one short line (h5py messages can span lines; KeyError adds quotes)."""
-    return " ".join(str(err).split()).strip("'\"") or type(err).__name__
+    """An exception as one short line (h5py messages can span lines; KeyError adds quotes).
+
+    HDF5's own truncation message ("eof = N, sblock->base_addr = 0, stored_eof = M") reads as
+    what it means; an HDF5 file has no partial recovery, so no repair is suggested.
+    """
+    text = " ".join(str(err).split()).strip("'\"") or type(err).__name__
+    cut = _TRUNCATED.search(text)
+    if cut:
+        return (
+            f"the file is cut short: {cut.group(1)} of its {cut.group(2)} bytes are there "
+            "(an interrupted copy or recording); HDF5 keeps no partial demos: copy or record "
+            "the file again"
+        )
+    return text
 
 
 @contextmanager

@@ -86,6 +86,12 @@ _YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 def _reason(err: BaseException) -> str:
     # rosbags quotes whole message definitions in parse errors: keep the line readable.
     text = " ".join(str(err).split()) or type(err).__name__
+    if "index looks damaged" in text:  # rosbags' words for a ROS 1 bag without its index
+        return (
+            "the bag's index at its end is missing or damaged (a recording stopped without "
+            "closing the bag, or a copy cut short); rebuild it with ROS 1's `rosbag reindex` "
+            "if the recording matters, or copy the bag again"
+        )
     return text if len(text) <= 240 else text[:237] + "..."
 
 

@@ -318,3 +318,21 @@ def test_trunk_lr_scale_slows_only_the_trunk_after_the_first_stage() -> None:
         for name, p in policy.named_parameters()
         if not name.startswith(("adapters.", "skill_head.", "vision."))
     }
+
+
+def test_pretraining_tasks_can_come_from_the_streams_own_shards(
+    shards: Path, tmp_path: Path
+) -> None:
+    run = _run(shards, tmp_path / "run", tiny_config("er", steps=2),
+               stage_tasks=["lift", "stack"], pretrain_tasks=["pick-place-can"])
+    pre = torch.load(run.pretrain, weights_only=True)
+    assert pre["pretrain_tasks"] == ["pick-place-can"]
+    plan = Plan.load(run.plan)
+    assert plan.pretrain is not None and plan.pretrain["tasks"] == ["pick-place-can"]
+    assert [s.tasks for s in plan.stages] == [("lift",), ("stack",)]
+    with pytest.raises(TrainError, match="overlap the stream"):
+        _run(shards, tmp_path / "bad", tiny_config("er", steps=2),
+             stage_tasks=["lift", "stack"], pretrain_tasks=["stack"])
+    with pytest.raises(TrainError, match="no pretraining task door"):
+        _run(shards, tmp_path / "bad2", tiny_config("er", steps=2),
+             stage_tasks=["lift"], pretrain_tasks=["door"])

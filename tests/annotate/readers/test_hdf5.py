@@ -403,6 +403,7 @@ def test_truncated_recordings(recorded: Path, tmp_path: Path) -> None:
     blob = recorded.read_bytes()
     cuts = sorted({*np.linspace(0, len(blob) - 1, 20).astype(int).tolist(), 7, 8, 100, 511, 4096})
     assert len(cuts) >= 20
+    plain = 0
     for cut in cuts:
         path = tmp_path / f"cut-{cut}.hdf5"
         path.write_bytes(blob[:cut])
@@ -410,6 +411,10 @@ def test_truncated_recordings(recorded: Path, tmp_path: Path) -> None:
         with pytest.raises(BadInputError) as caught:
             READER.inspect(path, OPTIONS)
         assert str(caught.value).startswith(str(path)) and "\n" not in str(caught.value)
+        # HDF5's internal wording ("sblock->base_addr", "stored_eof") is translated.
+        assert "stored_eof" not in str(caught.value)
+        plain += f"{cut} of its {len(blob)} bytes are there" in str(caught.value)
+    assert plain >= 15  # every cut past the superblock says how much of the file is there
 
 
 @pytest.mark.parametrize(

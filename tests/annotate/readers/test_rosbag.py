@@ -116,7 +116,8 @@ def test_truncated_bags_are_refused(
         else:
             target.parent.mkdir()
             target.write_bytes(data[:size])
-        bad(reader, target)
+        message = str(bad(reader, target))
+        assert "index looks damaged" not in message  # rosbags' words, translated
         with pytest.raises(BadInputError):
             reader.inspect(target, ReadOptions())
         shutil.rmtree(target.parent)
