@@ -37,7 +37,10 @@ def project(tmp_path_factory: pytest.TempPathFactory) -> Path:
     params["train"]["optim"].update(steps_per_stage=3, batch_size=8, warmup_steps=1)
     params["train"]["threads"] = 1
     params["evaluate"].update(episodes=1, final_episodes=1, workers=1)
-    params["runs"] = {"er-s0": {"method": "er", "seed": 0}, "sce-s0": {"method": "sce", "seed": 0}}
+    params["runs"] = {
+        "er-s0": {"method": "er", "seed": 0, "options": ""},
+        "sce-s0": {"method": "sce", "seed": 0, "options": "--set model.train_routing=schedule"},
+    }
     (root / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     subprocess.run(["git", "init", "-q"], cwd=root, check=True)
     _dvc(root, "init", "-q")
@@ -53,7 +56,10 @@ def test_repro_produces_every_stage_output_and_metrics(project: Path) -> None:
             "stage_00.pt", "stage_01.pt"]
         metrics = json.loads((run / "metrics.json").read_text())
         assert len(metrics["R"]) == 2
+        assert set(metrics["intervals"]) == {"fwt", "nbt", "auc", "final_sr"}
         assert list((run / "plots").glob("*.png"))
+    routing = yaml.safe_load((project / "data/runs/sce-s0/config.yaml").read_text())
+    assert routing["model"]["train_routing"] == "schedule"  # the run's own `options`
     work = project / "data" / "work"
     assert not work.exists() or list(work.iterdir()) == []  # every work folder was moved out
     table = (project / "data" / "report" / "results.md").read_text()
