@@ -81,7 +81,9 @@ def test_second_repro_does_nothing_and_a_parameter_reruns_only_its_stages(projec
     assert ran == {"evaluate@er-s0", "evaluate@sce-s0", "report"}
 
 
-@pytest.mark.parametrize("profile", ["params.yaml", "params-full.yaml", "params-libero.yaml"])
+@pytest.mark.parametrize(
+    "profile", ["params.yaml", "params-full.yaml", "params-prefix.yaml", "params-libero.yaml"]
+)
 def test_every_profile_gives_every_parameter_the_pipeline_reads(
     profile: str, tmp_path: Path
 ) -> None:
