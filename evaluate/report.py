@@ -45,7 +45,7 @@ def _matrix(rows: list[list[float | None]]) -> np.ndarray:
     return np.array([[np.nan if v is None else v for v in row] for row in rows], dtype=float)
 
 
-def cell_counts(document: dict[str, Any]) -> CellCounts | None:
+def counts_from_document(document: dict[str, Any]) -> CellCounts | None:
     """The episode counts of a metrics.json: stored per cell, or for files written before they
     were, R times the one `episodes` count of every cell (rates of n episodes are k/n)."""
     if "R" not in document or "introduced" not in document:
@@ -78,7 +78,7 @@ def load_summary(run_dir: Path) -> RunSummary:
         seed=int(seed) if seed is not None else None,
         metrics={key: document["metrics"].get(key) for key, _ in COLUMNS},
         complete=bool(document.get("complete", True)),
-        counts=cell_counts(document),
+        counts=counts_from_document(document),
     )
 
 

@@ -229,6 +229,11 @@ def _train_stage(
     policy = state.policy
     groups = _trainable(policy, config, stage)
     params = [p for g in groups for p in g.params]
+    if not params:
+        raise TrainError(
+            f"stage {stage}: nothing to train (optim.trunk_lr_scale 0 freezes every parameter "
+            f"of {config.method}, which has no adapters)"
+        )
     # foreach: one fused update over all tensors; DETE's many small expert tensors made the
     # per-tensor loop a visible part of a CPU step.
     optimizer = torch.optim.AdamW(
