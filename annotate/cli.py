@@ -449,6 +449,10 @@ def export_command(
                                                  "the next file begins.")] = 20_000,
     robot_type: Annotated[str | None, typer.Option(help="robot_type in meta/info.json.")
                           ] = "panda",
+    encoder_threads: Annotated[int | None, typer.Option(help="Threads per video encoder (0: "
+                                                        "FFmpeg's choice; default: 1 for "
+                                                        "frames up to 128x128 px, else 0).")
+                               ] = None,
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
 ) -> None:
     """Export annotated shards as a LeRobot v3.0 dataset: Parquet frames, MP4 video per
@@ -461,6 +465,7 @@ def export_command(
         config = ExportConfig(
             vcodec=vcodec, crf=crf, gop=gop, pix_fmt=pix_fmt, prompt=prompt,  # type: ignore[arg-type]
             fps=fps, frames_per_file=frames_per_file, robot_type=robot_type,
+            encoder_threads=encoder_threads,
         )
         report = export_lerobot(shards, out, config, progress=not quiet)
     except AnnotateError as error:

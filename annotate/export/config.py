@@ -11,6 +11,8 @@ VideoCodec = Literal["h264", "av1"]
 PixelFormat = Literal["yuv420p", "yuv444p"]
 Prompt = Literal["instruction", "skill"]
 
+SMALL_FRAME = 128 * 128  # pixels up to which one encoder thread is the default
+
 # PyAV's encoder name for each codec LeRobot's decoders (pyav, torchcodec) read.
 ENCODERS: dict[str, str] = {"h264": "libx264", "av1": "libsvtav1"}
 
@@ -31,6 +33,9 @@ class ExportConfig:
     fps: frames per second of the dataset; None takes it from the shards' timestamps.
     frames_per_file: rows per data file (and frames per mp4) before the next file begins.
     robot_type: `robot_type` in meta/info.json.
+    encoder_threads: threads of each video encoder; None: one for frames of at most
+    SMALL_FRAME pixels (measured on 64 px frames: x264's own threads gave nothing there, and one
+    thread leaves the other core to reading and JPEG decoding), FFmpeg's choice above.
     """
 
     vcodec: VideoCodec = "h264"
@@ -41,6 +46,7 @@ class ExportConfig:
     fps: int | None = None
     frames_per_file: int = 20_000
     robot_type: str | None = "panda"
+    encoder_threads: int | None = None
 
     def __post_init__(self) -> None:
         if self.vcodec not in ENCODERS:
@@ -58,12 +64,21 @@ class ExportConfig:
             raise ExportError(f"gop must be at least 1, got {self.gop}")
         if self.fps is not None and self.fps <= 0:
             raise ExportError(f"fps must be positive, got {self.fps}")
+        if self.encoder_threads is not None and self.encoder_threads < 0:
+            raise ExportError(f"encoder_threads must be >= 0 (0: FFmpeg's choice), got "
+                              f"{self.encoder_threads}")
         if self.frames_per_file < 1:
             raise ExportError(f"frames_per_file must be at least 1, got {self.frames_per_file}")
 
     @property
     def encoder(self) -> str:
         return ENCODERS[self.vcodec]
+
+    def threads(self, height: int, width: int) -> int:
+        """Encoder threads for frames of this size (0: FFmpeg's choice)."""
+        if self.encoder_threads is not None:
+            return self.encoder_threads
+        return 1 if height * width <= SMALL_FRAME else 0
 
     def to_json(self) -> dict[str, object]:
         return asdict(self)

@@ -22,14 +22,19 @@ from annotate.export.config import ExportConfig
 from annotate.export.errors import ExportError
 
 
-def codec_options(config: ExportConfig) -> dict[str, str]:
-    """Encoder options: the keyframe interval, the quality, and no B-frames."""
+def codec_options(config: ExportConfig, height: int, width: int) -> dict[str, str]:
+    """Encoder options: the keyframe interval, the quality, no B-frames, the threads."""
     options = {"g": str(config.gop), "crf": str(config.crf)}
+    threads = config.threads(height, width)
     if config.vcodec == "h264":
         options["bf"] = "0"
+        if threads:
+            options["threads"] = str(threads)
     else:
         # SVT-AV1's fastest preset, as LeRobot encodes; AV1 has no B-frames to turn off.
         options["preset"] = "12"
+        if threads:
+            options["svtav1-params"] = f"lp={threads}"
     return options
 
 
@@ -72,7 +77,7 @@ class VideoEncoder:
         try:
             self._container = av.open(str(path), mode="w", format="mp4")
             stream = self._container.add_stream(
-                config.encoder, rate=Fraction(fps), options=codec_options(config)
+                config.encoder, rate=Fraction(fps), options=codec_options(config, height, width)
             )
         except (av.FFmpegError, ValueError) as err:
             raise ExportError(f"{path}: cannot start the {config.encoder} encoder ({err})") from err
