@@ -436,8 +436,9 @@ def export_command(
                                         "the skill the frame is grounded in).")] = "instruction",
     vcodec: Annotated[str, typer.Option(help="Video codec: h264 (libx264; every FFmpeg "
                                         "decodes it) or av1 (libsvtav1; smaller).")] = "h264",
-    crf: Annotated[int, typer.Option(help="Encoder quality (constant rate factor): lower is "
-                                     "closer to the shards' frames and larger.")] = 18,
+    crf: Annotated[int | None, typer.Option(help="Encoder quality (constant rate factor): "
+                                            "lower is closer to the shards' frames and "
+                                            "larger (default: 18 h264, 30 av1).")] = None,
     gop: Annotated[int, typer.Option(help="Frames between keyframes (2, as LeRobot: fast "
                                      "random access for training).")] = 2,
     pix_fmt: Annotated[str, typer.Option(help="yuv420p (LeRobot's, plays everywhere) or "

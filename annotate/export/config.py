@@ -11,6 +11,7 @@ VideoCodec = Literal["h264", "av1"]
 PixelFormat = Literal["yuv420p", "yuv444p"]
 Prompt = Literal["instruction", "skill"]
 
+DEFAULT_CRF: dict[str, int] = {"h264": 18, "av1": 30}
 SMALL_FRAME = 128 * 128  # pixels up to which one encoder thread is the default
 
 # PyAV's encoder name for each codec LeRobot's decoders (pyav, torchcodec) read.
@@ -23,7 +24,8 @@ class ExportConfig:
 
     vcodec: h264 (libx264, the default: every FFmpeg build decodes it, LeRobot's pyav and
     torchcodec backends included) or av1 (libsvtav1, LeRobot's own default; smaller files).
-    crf: constant rate factor of the encoder (lower = closer to the shards' frames, larger).
+    crf: constant rate factor of the encoder (lower = closer to the shards' frames, larger);
+    None: 18 for h264 (visually lossless on x264's scale), 30 for av1 (LeRobot's setting).
     gop: frames between keyframes; 2 as LeRobot writes, so a random frame decodes from at most
     one earlier frame (training reads frames in random order).
     pix_fmt: yuv420p (what LeRobot writes and every player shows) or yuv444p (no chroma
@@ -39,7 +41,7 @@ class ExportConfig:
     """
 
     vcodec: VideoCodec = "h264"
-    crf: int = 18
+    crf: int | None = None
     gop: int = 2
     pix_fmt: PixelFormat = "yuv420p"
     prompt: Prompt = "instruction"
@@ -58,7 +60,7 @@ class ExportConfig:
         if self.prompt not in ("instruction", "skill"):
             raise ExportError(f"prompt must be instruction or skill, not {self.prompt!r}")
         top = 51 if self.vcodec == "h264" else 63  # libx264's and SVT-AV1's scales
-        if not 0 <= self.crf <= top:
+        if self.crf is not None and not 0 <= self.crf <= top:
             raise ExportError(f"crf must be in [0, {top}] for {self.vcodec}, got {self.crf}")
         if self.gop < 1:
             raise ExportError(f"gop must be at least 1, got {self.gop}")
@@ -73,6 +75,11 @@ class ExportConfig:
     @property
     def encoder(self) -> str:
         return ENCODERS[self.vcodec]
+
+    @property
+    def quality(self) -> int:
+        """The crf the encoder gets."""
+        return self.crf if self.crf is not None else DEFAULT_CRF[self.vcodec]
 
     def threads(self, height: int, width: int) -> int:
         """Encoder threads for frames of this size (0: FFmpeg's choice)."""

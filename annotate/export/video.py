@@ -24,7 +24,7 @@ from annotate.export.errors import ExportError
 
 def codec_options(config: ExportConfig, height: int, width: int) -> dict[str, str]:
     """Encoder options: the keyframe interval, the quality, no B-frames, the threads."""
-    options = {"g": str(config.gop), "crf": str(config.crf)}
+    options = {"g": str(config.gop), "crf": str(config.quality)}
     threads = config.threads(height, width)
     if config.vcodec == "h264":
         options["bf"] = "0"
