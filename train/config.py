@@ -21,22 +21,14 @@ from typing import Any, Literal, get_args
 import yaml
 
 from train.errors import TrainError
+from train.methods import PRESETS, MethodPreset
 
 Method = Literal[
     "sequential", "er", "task-moe", "sce", "sce-no-csg", "sce-no-teb", "sce-no-eeb", "multitask"
 ]
-METHODS: tuple[str, ...] = (
-    "sequential",
-    "er",
-    "task-moe",
-    "sce",
-    "sce-no-csg",
-    "sce-no-teb",
-    "sce-no-eeb",
-    "multitask",
-)
+METHODS: tuple[str, ...] = tuple(PRESETS)
 Trainable = Literal["all", "adapters", "adapters+language"]
-NormalizerFit = Literal["first", "per-stage"]
+NormalizerFit = Literal["fixed", "first", "per-stage"]
 TrainRouting = Literal["label", "predicted", "schedule"]
 
 
@@ -53,10 +45,12 @@ class DataConfig:
     the simulated suite, docs/TRAINING.md).
     cache_frames_mb: decoded frames are kept in memory up to this size.
     workers: DataLoader worker processes decoding JPEGs (0: in the training process).
-    normalizer: "first" fits the state/action statistics once, on the first data the policy
-        trains on (the pretraining corpus, else stage 1), and keeps them for the whole stream,
-        so the same number means the same state to every layer at every stage; "per-stage"
-        refits them on each stage's data (current tasks + replay), the older behaviour.
+    normalizer: how states and actions are scaled, the same for every method. "fixed" (the
+        default) keeps the stored units: SI states and the controller's actions in [-1, 1],
+        the same numbers at every stage and for every task; "first" fits mean and std once, on
+        the first data the policy trains on (the pretraining corpus, else stage 1), and keeps
+        them; "per-stage" refits them on each stage's data (current tasks + replay), the older
+        behaviour. docs/TRAINING.md says why "fixed" is the default.
     """
 
     chunk: int = 8
@@ -67,7 +61,7 @@ class DataConfig:
     augment_shift: int = 0
     cache_frames_mb: int = 2048
     workers: int = 0
-    normalizer: NormalizerFit = "first"
+    normalizer: NormalizerFit = "fixed"
 
     def __post_init__(self) -> None:
         if self.normalizer not in get_args(NormalizerFit):
@@ -191,12 +185,9 @@ class TrainConfig:
         return _plain(dataclasses.asdict(self))
 
     @property
-    def uses_replay(self) -> bool:
-        return self.method not in ("sequential", "multitask")
-
-    @property
-    def uses_dete(self) -> bool:
-        return self.method.startswith("sce")
+    def preset(self) -> MethodPreset:
+        """What the method is (`train.methods`): the only place its name is decoded."""
+        return PRESETS[self.method]
 
 
 _SECTIONS: dict[str, type] = {"data": DataConfig, "model": ModelConfig, "optim": OptimConfig}

@@ -21,6 +21,18 @@ class Normalizer:
     action_std: np.ndarray
 
     @classmethod
+    def identity(cls, state_dim: int, action_dim: int) -> Normalizer:
+        """The stored units as they are: SI state, and actions in the controller's own
+        normalised range ([-1, 1] for robosuite's and LIBERO's OSC controllers)."""
+        zeros = np.zeros
+        return cls(
+            state_mean=zeros(state_dim, np.float32),
+            state_std=np.ones(state_dim, np.float32),
+            action_mean=zeros(action_dim, np.float32),
+            action_std=np.ones(action_dim, np.float32),
+        )
+
+    @classmethod
     def from_episodes(cls, episodes: list[Episode]) -> Normalizer:
         state = np.concatenate([e.state for e in episodes]).astype(np.float64)
         action = np.concatenate([e.action for e in episodes]).astype(np.float64)

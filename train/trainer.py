@@ -1,9 +1,10 @@
 """The `sce-train` recipe: learn a task stream stage by stage (paper Sec. 4.1 protocol).
 
-For each stage: read only that stage's episodes (its tasks plus replay), fit the normaliser on
-the first (`data.normalizer: first`, kept for the whole stream) or on each (`per-stage`), add
-experts for the skills (or tasks) seen for the first time, train a fixed number of updates,
-save the stage checkpoint and the offline metrics, then hand over to the evaluator.
+For each stage: read only that stage's episodes (its tasks plus replay), scale them with the
+fixed normaliser (`data.normalizer`: the stored units, or statistics fit once; `per-stage` refits
+them on each stage), add experts for the skills (or tasks) seen for the first time, train a
+fixed number of updates, save the stage checkpoint and the offline metrics, then hand over to
+the evaluator.
 A kill at any point resumes from `last.pt` with the same result: every batch, noise sample and
 augmentation is a function of (seed, stage, step), and the optimiser state is checkpointed.
 """
@@ -75,7 +76,7 @@ class RunState:
 
 
 def _groups(request: TrainRequest, index: ShardIndex) -> list[list[str]]:
-    multitask = request.config.method == "multitask"
+    multitask = request.config.preset.single_stage
     groups: list[list[str]] | None = None
     if request.stages_file is not None:
         groups = read_stages_file(request.stages_file)
@@ -88,7 +89,7 @@ def _groups(request: TrainRequest, index: ShardIndex) -> list[list[str]]:
 
 def _make_plan(request: TrainRequest, index: ShardIndex, previous: Plan | None) -> Plan:
     config = request.config
-    replay = config.data.replay_per_task if config.uses_replay else 0
+    replay = config.data.replay_per_task if config.preset.replay else 0
     groups = _groups(request, index)
     done: list[Stage] = []
     if previous is not None:
@@ -203,7 +204,7 @@ def _label_route(
 
 def _register(state: RunState, episodes: list[Episode], config: TrainConfig) -> None:
     """Grow experts for the skills and tasks this stage brings for the first time."""
-    shared = config.method != "sce-no-csg"
+    shared = config.preset.shared_skills
     keys = [skill_key(e, i, shared) for e in episodes for i in range(e.frames)]
     new_skills = state.skills.add(keys)
     new_tasks = state.tasks.add([e.task for e in episodes])
@@ -222,7 +223,10 @@ def _train_stage(
     label: str,
 ) -> None:
     config = request.config
-    if state.normalizer is None or config.data.normalizer == "per-stage":
+    if config.data.normalizer == "fixed":
+        first = episodes[0]
+        state.normalizer = Normalizer.identity(first.state.shape[1], first.action.shape[1])
+    elif state.normalizer is None or config.data.normalizer == "per-stage":
         state.normalizer = Normalizer.from_episodes(episodes)
     normalizer = state.normalizer
     _register(state, episodes, config)
@@ -258,7 +262,7 @@ def _train_stage(
         normalizer,
         state.skills,
         state.tasks,
-        config.method != "sce-no-csg",
+        config.preset.shared_skills,
         policy.spec.image_size,
         config.data.cache_frames_mb,
     )
@@ -447,7 +451,7 @@ def _pretrain(
 def _carry_normalizer(config: TrainConfig, state: RunState, data: dict[str, Any] | None) -> None:
     """With fixed statistics the stream keeps the pretraining corpus's: the backbone learned
     its numbers in those units."""
-    if config.data.normalizer == "first" and data is not None:
+    if config.data.normalizer != "per-stage" and data is not None:
         state.normalizer = Normalizer.from_json(data)
 
 
@@ -473,7 +477,7 @@ def train(request: TrainRequest) -> RunDir:
         state = restore_state(
             load_checkpoint(run.stage_checkpoint(last_done), context.device), context.device
         )
-    multiplier = len(plan.stages[0].tasks) if config.method == "multitask" else 1
+    multiplier = len(plan.stages[0].tasks) if config.preset.single_stage else 1
     refs_by_id = index.by_id()
     for stage in plan.stages:
         if stage.index in completed:
@@ -543,7 +547,7 @@ def _write_offline(
             state.normalizer,
             state.skills,
             state.tasks,
-            config.method != "sce-no-csg",
+            config.preset.shared_skills,
             seed=config.seed,
         )
     atomic_write_text(run.offline_metrics(stage.index), json.dumps(result, indent=1) + "\n")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from train.config import TrainConfig, config_from_dict, dump_config, load_config, override
+from train.config import METHODS, TrainConfig, config_from_dict, dump_config, load_config, override
 from train.errors import TrainError
 
 
@@ -35,3 +35,15 @@ def test_yaml_and_overrides_resolve_to_one_typed_config(tmp_path: Path) -> None:
 def test_bad_settings_are_rejected(items: list[str], message: str) -> None:
     with pytest.raises(TrainError, match=message):
         override(TrainConfig(), items)
+
+
+def test_every_method_is_one_preset_and_the_literal_names_them_all() -> None:
+    from typing import get_args
+
+    from train.config import Method
+    from train.methods import PRESETS
+
+    assert set(get_args(Method)) == set(PRESETS) == set(METHODS)
+    assert [m for m, p in PRESETS.items() if not p.replay] == ["sequential", "multitask"]
+    assert {m for m, p in PRESETS.items() if p.adapter == "dete"} == {
+        "sce", "sce-no-csg", "sce-no-teb", "sce-no-eeb"}

@@ -93,8 +93,9 @@ def test_nothing_from_a_later_stage_is_read_before_its_stage(
 
 
 def test_normalisation_uses_only_the_stage_data(shards: Path, tmp_path: Path) -> None:
-    run = _run(shards, tmp_path / "norm", tiny_config("sequential", steps=2))
-    # fit once, on the first stage's episodes (data.normalizer: first)
+    config = tiny_config("sequential", steps=2)
+    config = replace(config, data=replace(config.data, normalizer="first"))
+    run = _run(shards, tmp_path / "norm", config)  # fit once, on the first stage's episodes
     first = torch.load(run.stage_checkpoint(0), weights_only=True)["normalizer"]
     plan = Plan.load(run.plan)
     index = shard_reader.open_shards(shards)
@@ -268,18 +269,27 @@ def test_what_trains_after_the_first_stage(trainable: str, shards: Path, tmp_pat
     assert any(not torch.equal(first[k], second[k]) for k in first if k.startswith("adapters."))
 
 
-def test_fixed_statistics_are_bit_identical_across_stages(shards: Path, tmp_path: Path) -> None:
-    run = _run(shards, tmp_path / "fixed", tiny_config("er", steps=2))
+@pytest.mark.parametrize("fit", ["fixed", "first"])
+def test_fixed_statistics_are_bit_identical_across_stages(
+    fit: str, shards: Path, tmp_path: Path
+) -> None:
+    config = replace(tiny_config("er", steps=2), data=replace(tiny_config().data, normalizer=fit))
+    run = _run(shards, tmp_path / "fixed", config)
     stats = [torch.load(run.stage_checkpoint(s), weights_only=True)["normalizer"] for s in range(3)]
     assert stats[0] == stats[1] == stats[2]
+    if fit == "fixed":  # the stored units: SI states, the controller's actions in [-1, 1]
+        assert set(stats[0]["state_std"]) == {1.0} and set(stats[0]["action_mean"]) == {0.0}
     stored = [run.normalizer(s).read_text() for s in range(3)]  # the run keeps them too
     assert stored[0] == stored[1] == stored[2]
     assert json.loads(stored[0]) == stats[0]
-    refit = _run(
-        shards, tmp_path / "refit", replace(tiny_config("er", steps=2), data=_per_stage_data())
-    )
-    again = [torch.load(refit.stage_checkpoint(s), weights_only=True)["normalizer"] for s in (0, 1)]
-    assert again[0] == stats[0] and again[1] != again[0]  # refit on stage 2's data + replay
+    if fit == "first":
+        refit = _run(
+            shards, tmp_path / "refit", replace(tiny_config("er", steps=2), data=_per_stage_data())
+        )
+        again = [
+            torch.load(refit.stage_checkpoint(s), weights_only=True)["normalizer"] for s in (0, 1)
+        ]
+        assert again[0] == stats[0] and again[1] != again[0]  # refit on stage 2's data + replay
 
 
 def _per_stage_data() -> object:

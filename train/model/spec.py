@@ -8,11 +8,10 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 from train.config import ModelConfig, TrainConfig
-
-AdapterKind = Literal["none", "dete", "task-moe"]
+from train.methods import AdapterKind
 
 
 @dataclass(frozen=True)
@@ -51,11 +50,7 @@ class PolicySpec:
         action_dim: int,
         state_names: tuple[str, ...] = (),
     ) -> PolicySpec:
-        adapter: AdapterKind = "none"
-        if config.uses_dete:
-            adapter = "dete"
-        elif config.method == "task-moe":
-            adapter = "task-moe"
+        preset = config.preset
         return cls(
             cameras=cameras,
             image_size=image_size,
@@ -63,9 +58,9 @@ class PolicySpec:
             action_dim=action_dim,
             chunk=config.data.chunk,
             model=config.model,
-            adapter=adapter,
-            execution=config.method != "sce-no-eeb",
-            transition=config.method != "sce-no-teb",
+            adapter=preset.adapter,
+            execution=preset.execution,
+            transition=preset.transition,
             state_names=state_names,
         )
 
