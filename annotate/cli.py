@@ -354,6 +354,10 @@ def run_command(
     ] = None,
     filter_key: FilterKeyOption = None,
     derive_actions: DeriveActionsOption = False,
+    lerobot: Annotated[
+        Path | None, typer.Option(help="Then export OUT as a LeRobot v3.0 dataset into this "
+                                  "new folder (`export --format lerobot` with its defaults).")
+    ] = None,
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
 ) -> None:
     """Annotate DEMOS into skill-annotated Parquet shards in OUT (appending when OUT exists)."""
@@ -361,6 +365,9 @@ def run_command(
     from annotate.pipeline import annotate
 
     try:
+        if lerobot is not None and lerobot.exists():  # before the run, not after it
+            raise AnnotateError(f"{lerobot}: already exists; remove it or choose another "
+                                "--lerobot")
         if topic_map is not None:
             load_topic_map(topic_map)
         resolved = resolve_config(
@@ -396,6 +403,13 @@ def run_command(
         _fail(error)
     typer.echo(format_summary(summary))
     typer.echo(f"shards: {out}")
+    if lerobot is not None:
+        from annotate.export import export_lerobot, format_report
+
+        try:
+            typer.echo(format_report(export_lerobot(out, lerobot, progress=not quiet)))
+        except AnnotateError as error:
+            _fail(error)
 
 
 @app.command("skills")

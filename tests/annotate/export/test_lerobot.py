@@ -180,3 +180,29 @@ def test_cli_export_and_its_one_line_errors(shards: Shards, tmp_path: Path) -> N
         assert result.exit_code == 1, result.output
         assert message in result.output and len(result.output.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists()
+
+
+def test_one_command_annotates_and_exports(shards: Shards, tmp_path: Path) -> None:
+    """`sce-annotate DEMOS --out SHARDS --lerobot DIR`, with an export as the recordings: the
+    annotator reads LeRobot datasets, so the export itself is a valid input."""
+    first = tmp_path / "first"
+    export_lerobot(shards.root, first, progress=False)
+    topic_map = tmp_path / "map.yaml"
+    topic_map.write_text(TOPIC_MAP)
+    taken = tmp_path / "taken"
+    taken.mkdir()
+    runner = CliRunner()
+    refused = runner.invoke(app, [str(first), "--out", str(tmp_path / "never"), "--lerobot",
+                                  str(taken), "--topic-map", str(topic_map), "--quiet"])
+    assert refused.exit_code == 1 and "already exists" in refused.output
+    assert not (tmp_path / "never").exists()  # refused before annotating anything
+    result = runner.invoke(app, [str(first), "--out", str(tmp_path / "shards"), "--lerobot",
+                                 str(tmp_path / "second"), "--topic-map", str(topic_map),
+                                 "--quiet"])
+    assert result.exit_code == 0, result.output
+    assert "LeRobot v3.0" in result.output
+    again = [d.actions for d in LeRobotReader().episodes(tmp_path / "second",
+                                                         ReadOptions(topic_map=topic_map))]
+    assert len(again) == len(shards.episodes)
+    for actions, episode in zip(again, shards.episodes, strict=True):
+        np.testing.assert_array_equal(actions, episode.action)
