@@ -1,7 +1,7 @@
 """`sce-annotate`: recorded demos -> skill-annotated Parquet shards and a versioned skill base.
 
 `sce-annotate DEMOS --out SHARDS` runs the annotation (the `run` subcommand); `inspect`, `check`
-and `skills` look at recordings and skill bases.
+and `skills` look at recordings and skill bases; `export` writes shards as a LeRobot dataset.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ app = typer.Typer(
     "skill-annotated Parquet shards with a versioned JSON skill base. "
     "`sce-annotate DEMOS --out SHARDS [OPTIONS]` runs the annotation (see `run --help`); "
     "`inspect` shows what a recording holds, `check` reads every episode, `skills` lists or "
-    "diffs a skill base.",
+    "diffs a skill base, `export` writes shards as a LeRobot dataset.",
     no_args_is_help=True,
     add_completion=False,
 )
