@@ -9,7 +9,7 @@ Without --shards it records --demos demos of each task (hdf5, 64 px, as the defa
 and annotates them first.
 
     .venv/bin/python bench/bench_export.py [--shards data/shards] [--demos 3]
-        [--tasks lift,stack] [--repeats 3] [--vcodec h264]
+        [--tasks lift,stack] [--repeats 3] [--vcodec h264] [--quick]
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 from results_file import merge_results  # bench/ is on sys.path
+from spread import QUICK_HELP
 
 from annotate.export import ExportConfig, export_lerobot
 from annotate.export.video import VideoEncoder
@@ -74,7 +75,10 @@ def main() -> None:
     parser.add_argument("--demos", type=int, default=3)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--vcodec", default="h264", choices=("h264", "av1"))
+    parser.add_argument("--quick", action="store_true", help=QUICK_HELP)
     args = parser.parse_args()
+    if args.quick:
+        args.demos, args.tasks, args.repeats = 1, "lift", 1
     config = ExportConfig(vcodec=args.vcodec)
     with tempfile.TemporaryDirectory(prefix="bench-export-") as tmp:
         work = Path(tmp)
@@ -108,7 +112,8 @@ def main() -> None:
     print(f"export {export_fps:.0f} frames/s, encoding alone {floor_fps:.0f} frames/s: "
           f"ratio {export_fps / floor_fps:.2f} (target >= 0.8); {report.frames} frames, "
           f"export {report.bytes / 1e6:.2f} MB vs shards {shard_bytes / 1e6:.2f} MB")
-    merge_results(f"export_{args.vcodec}", entry)
+    if not args.quick:
+        merge_results(f"export_{args.vcodec}", entry)
 
 
 if __name__ == "__main__":
