@@ -33,7 +33,7 @@ from annotate.merging import merge_same_skill
 from annotate.prepare import PreparedEpisode, prepare_input
 from annotate.preview import write_preview
 from annotate.readers.detect import iter_inputs
-from annotate.rollback import close_failed_run, interrupted_message
+from annotate.rollback import close_failed_run, interrupted_message, remove_if_untouched
 from annotate.shards import DATA_DIR, EpisodeRows, Layout, part_path, schema, write_part
 from skillbase import (
     LockTimeoutError,
@@ -348,10 +348,15 @@ def annotate(
             stack.enter_context(locked(out / MANIFEST, timeout=0))
         except LockTimeoutError as err:
             raise AnnotateError(f"{out}: another sce-annotate run is writing it ({err})") from err
-        return _annotate(
-            inputs, out, config, skill_base, _Mode(resume, abandon, created), preview, progress,
-            on_skip,
-        )
+        try:
+            return _annotate(
+                inputs, out, config, skill_base, _Mode(resume, abandon, created), preview,
+                progress, on_skip,
+            )
+        except (AnnotateError, SkillBaseError, OSError):
+            if created:  # e.g. the inputs do not exist: no empty folder left behind
+                remove_if_untouched(out)
+            raise
 
 
 @dataclass(frozen=True)

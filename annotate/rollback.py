@@ -40,7 +40,7 @@ def close_failed_run(
     if int(run.get("episodes_added", 0)) == 0:
         manifest.runs.pop()
         if not manifest.runs and created:
-            _remove_if_untouched(out)
+            remove_if_untouched(out)
             return
     else:
         run["finished"] = utc_now()
@@ -50,8 +50,10 @@ def close_failed_run(
         save_manifest(manifest, out)
 
 
-def _remove_if_untouched(out: Path) -> None:
+def remove_if_untouched(out: Path) -> None:
     """Remove `out` when it holds only what a run writes before its first commit."""
+    if not out.is_dir():
+        return
     data = out / DATA_DIR
     if data.exists() and any(p.is_file() for p in data.rglob("*")):
         return  # a part file the manifest never listed: keep; the next run removes it

@@ -727,6 +727,9 @@ def test_a_failed_first_run_leaves_no_folder_and_the_fixed_command_just_runs(
     fixed = invoke(demos, "--out", out, "--quiet")
     assert summary_value(fixed, "episodes") == "2"
     assert len(assert_consistent(out)["runs"]) == 1  # type: ignore[index]
+    # A mistyped input folder: the error names it, and no empty shards folder is left.
+    typo = invoke(tmp_path / "demoz", "--out", tmp_path / "other", "--quiet", code=1)
+    assert "demoz" in typo.stderr and not (tmp_path / "other").exists()
 
 
 def test_a_killed_run_names_resume_and_abandon_and_abandon_starts_over(
