@@ -28,6 +28,7 @@ from annotate.embedding import load_embedder
 from annotate.errors import AnnotateError
 from annotate.executor import ordered_map
 from annotate.grounding import KnownSkill, get_grounder, ground_all
+from annotate.layout_check import misfits
 from annotate.manifest import MANIFEST, Manifest, load_manifest, save_manifest
 from annotate.merging import merge_same_skill
 from annotate.prepare import PreparedEpisode, prepare_input
@@ -389,6 +390,11 @@ def _annotate(
         raise AnnotateError(interrupted_message(out, interrupted))
     # Work that can fail on the user's input before the run entry exists.
     paths = [str(p) for p in iter_inputs(inputs)]
+    unfit = misfits(paths, config, manifest.layout)
+    if unfit and not config.pipeline.skip_bad:
+        more = f" ({len(unfit)} such inputs)" if len(unfit) > 1 else ""
+        raise AnnotateError(unfit[0].reason + more)
+    paths = [p for p in paths if p not in {m.path for m in unfit}]
     embedder = load_embedder(config.match.embedder_path)
     base_path = skill_base or out / SKILLBASE_COPY
     if interrupted:
@@ -411,6 +417,10 @@ def _annotate(
         )
         save_manifest(manifest, out)
     summary = RunSummary(run=run_id)
+    for misfit in unfit:  # --skip-bad: left out before any work
+        summary.skipped.append({"path": misfit.path, "reason": misfit.reason})
+        if on_skip:
+            on_skip(misfit.reason)
     try:
         _work(inputs, out, config, manifest, run_id, base_path, embedder, paths, preview,
               progress, on_skip, summary)

@@ -787,9 +787,11 @@ def test_a_folder_mixing_layouts_fails_early_skips_or_shares_the_eef_layout(
     mcap = fx.write_mcap(fx.stream(), demos / "b_lift_000.mcap")
     out = tmp_path / "shards"
     failed = invoke(demos, "--out", out, "--quiet", code=1)
-    assert str(mcap) in failed.stderr and "--state eef" in failed.stderr
-    assert "cameras" in failed.stderr and "state_names" in failed.stderr
-    assert not out.exists()  # nothing committed, nothing left
+    (line,) = failed.stderr.strip().splitlines()
+    assert str(mcap) in line and "--state eef" in line and "--skip-bad" in line
+    # Checked from the inputs' streams before any work: the run never started.
+    assert "cameras [agentview, eye_in_hand], joints" in line and "cameras [none]" in line
+    assert not out.exists()
     skipped = invoke(demos, "--out", out, "--skip-bad", "--quiet")
     assert summary_value(skipped, "episodes") == "1"
     assert summary_value(skipped, "inputs skipped") == "1" and str(mcap) in skipped.stderr
