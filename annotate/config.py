@@ -160,7 +160,12 @@ def _build(section: str, values: dict[str, Any], source: str) -> Any:
     known = {f.name for f in dataclasses.fields(cls)}
     unknown = set(values) - known
     if unknown:
-        raise AnnotateError(f"{source}: unknown {section} settings {sorted(unknown)}")
+        # Renamed when the minimum became a duration (frames differ between recording rates).
+        hint = "; min_segment (frames) is now min_segment_seconds (0.15 = 3 frames at 20 Hz)"
+        raise AnnotateError(
+            f"{source}: unknown {section} settings {sorted(unknown)}"
+            + (hint if section == "segment" and "min_segment" in unknown else "")
+        )
     fixed = {
         k: (Path(v) if k in _PATH_FIELDS and v is not None else v) for k, v in values.items()
     }

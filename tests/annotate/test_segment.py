@@ -425,3 +425,15 @@ def test_the_minimum_segment_is_a_duration_whatever_the_rate() -> None:
         times = [float(fast.timestamps[s.start]) for s in result.segments[1:]]
         assert [s.boundary for s in result.segments[1:]] == ["gripper", "motion"], factor
         assert times == [pytest.approx(1.1, abs=0.1), pytest.approx(2.0, abs=0.1)], factor
+
+
+def test_an_old_min_segment_setting_names_its_successor(tmp_path: Path) -> None:
+    from annotate.config import resolve_config
+
+    old = tmp_path / "annotate.yaml"
+    old.write_text("segment: {min_segment: 3}\n", encoding="utf-8")
+    with pytest.raises(AnnotateError, match="min_segment_seconds"):
+        resolve_config(old)
+    new = tmp_path / "new.yaml"
+    new.write_text("segment: {min_segment_seconds: 0.2}\n", encoding="utf-8")
+    assert resolve_config(new).segment.min_segment_seconds == 0.2
