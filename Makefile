@@ -22,9 +22,14 @@ test: setup
 test-slow: setup
 	.venv/bin/python -m pytest -m slow
 
-# Every benchmark under bench/; each merges its measured ratios into bench/results.json.
+# Every benchmark under bench/; each merges its measured ratios into bench/results.json
+# (docs/BENCHMARKS.md). Each script picks its own threads; `--quick` gives a seconds-long run.
 bench: setup
-	@for script in bench/bench_*.py; do echo "== $$script"; .venv/bin/python $$script || exit 1; done
+	@for script in bench/bench_*.py; do \
+		echo "== $$script"; start=$$(date +%s); \
+		.venv/bin/python $$script || exit 1; \
+		echo "== $$script: $$(( $$(date +%s) - start )) s"; \
+	done
 
 lint: setup
 	.venv/bin/ruff check .

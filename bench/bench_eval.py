@@ -7,10 +7,10 @@ policy (H = 8), so no inference is timed. The evaluation draws the cameras only 
 observations the policy replans from (one step in H); the bare loop is timed twice, drawing the
 same steps (the ratio: what `evaluate` adds per step, chunking, the receding horizon,
 bookkeeping) and drawing every step (the speedup that skipping the unseen frames gives).
-Environment construction is outside the timings (both bare loops share one environment); the
-three loops alternate within each of `--repeats` repeats (the machine is shared) and each ratio
-is reported as the median over the repeats with its min and max. Prints the ratio (target >=
-0.8) and the speedup and merges them into bench/results.json under "evaluate".
+Environment construction is outside the timings (each loop gets a fresh one); the three loops
+alternate within each of `--repeats` repeats (the machine is shared) and each ratio is reported
+as the median over the repeats with its min and max. Prints the ratio (target >= 0.8) and the
+speedup and merges them into bench/results.json under "evaluate".
 
     .venv/bin/python bench/bench_eval.py [--task lift] [--episodes 2] [--repeats 5] [--quick]
 """
@@ -105,15 +105,16 @@ def main() -> None:
     seeds = [eval_seed(args.task, e) for e in range(args.episodes)]
     bare_rates, every_rates, eval_rates = [], [], []
     steps_bare = steps_every = steps_eval = 0
-    # One environment for both bare loops: they differ only in which steps they draw.
-    with make_env(args.task, cameras=CAMERAS, image_size=args.image_size) as env:
-        for _ in range(args.repeats):
+    for _ in range(args.repeats):
+        # A fresh environment for every loop, as the evaluation's worker makes its own.
+        with make_env(args.task, cameras=CAMERAS, image_size=args.image_size) as env:
             steps_bare, seconds = bare_loop(env, seeds, chunk, args.max_steps)
-            bare_rates.append(steps_bare / seconds)
+        bare_rates.append(steps_bare / seconds)
+        with make_env(args.task, cameras=CAMERAS, image_size=args.image_size) as env:
             steps_every, seconds = bare_loop(env, seeds, 1, args.max_steps)
-            every_rates.append(steps_every / seconds)
-            steps_eval, seconds = rollout_loop(args.task, seeds, args.image_size, args.max_steps)
-            eval_rates.append(steps_eval / seconds)
+        every_rates.append(steps_every / seconds)
+        steps_eval, seconds = rollout_loop(args.task, seeds, args.image_size, args.max_steps)
+        eval_rates.append(steps_eval / seconds)
     if not steps_bare == steps_every == steps_eval:
         raise SystemExit(
             f"the loops ran different episodes: {steps_bare}, {steps_every}, {steps_eval} steps"

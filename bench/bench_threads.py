@@ -63,22 +63,23 @@ def main() -> None:
         args.demos, args.image_size, args.steps, args.warmup = 2, 32, 3, 1
         args.batch, args.repeats, args.before = 4, 1, 1
     torch.set_flush_denormal(True)
-    shards = args.shards or make_shards(Path(tempfile.mkdtemp()), args.demos, args.image_size)
-    cfg = config("er", max(args.steps, 4), args.batch, 1)
-    timing = time_trainer(shards, cfg, warmup=1)  # the policy and batches the floor steps on
-    seconds: dict[tuple[str, bool], list[float]] = {}
-    chosen: dict[bool, list[int]] = {False: [], True: []}
-    load = os.getloadavg()
-    for repeat in range(args.repeats):
-        for busy in (False, True) if repeat % 2 == 0 else (True, False):
-            with busy_neighbour(busy):
-                after = training_threads(None)
-                chosen[busy].append(after)
-                for name, threads in (("before", args.before), ("after", after)):
-                    step = floor_step(timing, cfg, args.steps, args.warmup, threads)
-                    seconds.setdefault((name, busy), []).append(step)
-                    print(f"repeat {repeat} {'busy' if busy else 'alone'} {name} "
-                          f"({threads} threads): {step * 1e3:.1f} ms per step", flush=True)
+    with tempfile.TemporaryDirectory() as scratch:  # the recording, when one is made
+        shards = args.shards or make_shards(Path(scratch), args.demos, args.image_size)
+        cfg = config("er", max(args.steps, 4), args.batch, 1)
+        timing = time_trainer(shards, cfg, warmup=1)  # the policy and batches the floor steps on
+        seconds: dict[tuple[str, bool], list[float]] = {}
+        chosen: dict[bool, list[int]] = {False: [], True: []}
+        load = os.getloadavg()
+        for repeat in range(args.repeats):
+            for busy in (False, True) if repeat % 2 == 0 else (True, False):
+                with busy_neighbour(busy):
+                    after = training_threads(None)
+                    chosen[busy].append(after)
+                    for name, threads in (("before", args.before), ("after", after)):
+                        step = floor_step(timing, cfg, args.steps, args.warmup, threads)
+                        seconds.setdefault((name, busy), []).append(step)
+                        print(f"repeat {repeat} {'busy' if busy else 'alone'} {name} "
+                              f"({threads} threads): {step * 1e3:.1f} ms per step", flush=True)
     result: dict[str, object] = {
         "batch": args.batch,
         "before_threads": args.before,

@@ -3,9 +3,9 @@
 (a) Training step time of the real trainer (shards -> stage samples -> batches with augmentation
     -> flow-matching + skill loss -> AdamW, TensorBoard included) against its floor: the same
     step, on the policy the run trained and batches the trainer built, without anything around
-    it (`train_timing`). Steps are timed inside each run, after a warmup, so fixed costs
-    (reading the shards, offline metrics) do not count. Target ratio (floor step time /
-    trainer step time, i.e. trainer samples/s over floor samples/s) >= 0.9.
+    it (`train_timing`). Steps are timed inside each run (the median step after a warmup),
+    so fixed costs (reading the shards, offline metrics) do not count. Target ratio (floor
+    step time / trainer step time, i.e. trainer samples/s over floor samples/s) >= 0.9.
 (b) DETE overhead: the `sce` step time over the `er` step time, both through the trainer.
     Target <= 1.3x.
 
@@ -52,17 +52,18 @@ def main() -> None:
         args.batch, args.repeats, args.threads = 8, 1, 1
     threads = args.threads or training_threads(None)
     torch.set_flush_denormal(True)
-    shards = args.shards or make_shards(Path(tempfile.mkdtemp()), args.demos, args.image_size)
-    trainer_s: dict[str, list[float]] = {m: [] for m in METHODS}
-    floor_s: dict[str, list[float]] = {m: [] for m in METHODS}
-    for repeat in range(args.repeats):
-        for method in METHODS if repeat % 2 == 0 else METHODS[::-1]:
-            cfg = config(method, args.steps, args.batch, threads)
-            timing = time_trainer(shards, cfg, args.warmup)
-            trainer_s[method].append(timing.seconds_per_step)
-            floor_s[method].append(floor_step(timing, cfg, args.steps, args.warmup, threads))
-            print(f"repeat {repeat} {method}: trainer {timing.seconds_per_step * 1e3:.1f} ms, "
-                  f"floor {floor_s[method][-1] * 1e3:.1f} ms per step", flush=True)
+    with tempfile.TemporaryDirectory() as scratch:  # the recording, when one is made
+        shards = args.shards or make_shards(Path(scratch), args.demos, args.image_size)
+        trainer_s: dict[str, list[float]] = {m: [] for m in METHODS}
+        floor_s: dict[str, list[float]] = {m: [] for m in METHODS}
+        for repeat in range(args.repeats):
+            for method in METHODS if repeat % 2 == 0 else METHODS[::-1]:
+                cfg = config(method, args.steps, args.batch, threads)
+                timing = time_trainer(shards, cfg, args.warmup)
+                trainer_s[method].append(timing.seconds_per_step)
+                floor_s[method].append(floor_step(timing, cfg, args.steps, args.warmup, threads))
+                print(f"repeat {repeat} {method}: trainer {timing.seconds_per_step * 1e3:.1f} ms, "
+                      f"floor {floor_s[method][-1] * 1e3:.1f} ms per step", flush=True)
     er = ratios(floor_s["er"], trainer_s["er"])
     sce = ratios(floor_s["sce"], trainer_s["sce"])
     overhead = ratios(trainer_s["sce"], trainer_s["er"])

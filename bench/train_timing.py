@@ -3,7 +3,11 @@
 The trainer is run as `sce-train` runs it (`train.trainer.train`); a clock around the batch
 iterator it draws from records when each step asks for its batch, so the time of a step is
 measured inside one run (the next batch included) and the run's fixed costs (reading the
-shards, offline metrics, the final checkpoint) fall outside it.
+shards, offline metrics, the final checkpoint) fall outside it. A run's step time is the median
+of its steps after a warmup: a step during which another process held the core is an outlier
+on a shared machine, not a cost of the trainer. (The periodic TensorBoard write, every
+`log_every` steps, is left out with it; it costs well under 1 % of a step. No checkpoint falls
+inside the timed steps.)
 
 The floor is the same step without anything around it: the policy restored from that run's
 checkpoint (same spec, same grown experts), batches the trainer itself built (kept from the
@@ -14,6 +18,8 @@ slower than its trainer is noise, which the interleaved repeats of the callers e
 
 from __future__ import annotations
 
+import itertools
+import statistics
 import tempfile
 import time
 from collections.abc import Callable, Iterator
@@ -77,11 +83,11 @@ class StepClock:
         return timed
 
     def seconds_per_step(self, warmup: int) -> float:
-        """Mean step time after the first `warmup` steps (the last step has no end mark)."""
+        """Median step time after the first `warmup` steps (the last step has no end mark)."""
         marks = self.times[warmup:]
         if len(marks) < 2:
             raise ValueError(f"{len(self.times)} steps timed, need more than warmup={warmup}")
-        return (marks[-1] - marks[0]) / (len(marks) - 1)
+        return statistics.median(b - a for a, b in itertools.pairwise(marks))
 
 
 @contextmanager
@@ -125,7 +131,7 @@ def time_trainer(
 def floor_step(
     timing: TrainerTiming, cfg: TrainConfig, steps: int, warmup: int, threads: int
 ) -> float:
-    """Mean seconds of the bare step (forward, backward, clip, AdamW) on the trainer's own
+    """Median seconds of the bare step (forward, backward, clip, AdamW) on the trainer's own
     policy and batches, after `warmup` steps, with `threads` torch threads."""
     previous = torch.get_num_threads()
     torch.set_num_threads(threads)
@@ -139,10 +145,9 @@ def floor_step(
         gen = torch.Generator().manual_seed(0)
         first = timing.batches[0]
         size = first.actions.shape[0]
-        start = 0.0
+        durations = []
         for step in range(steps):
-            if step == warmup:
-                start = time.perf_counter()
+            start = time.perf_counter()
             batch = timing.batches[step % len(timing.batches)]
             noise = torch.randn(first.actions.shape, generator=gen)
             t = torch.rand(size, generator=gen)
@@ -151,6 +156,7 @@ def floor_step(
             terms["loss"].backward()
             torch.nn.utils.clip_grad_norm_(params, cfg.optim.grad_clip)
             optimizer.step()
-        return (time.perf_counter() - start) / max(1, steps - warmup)
+            durations.append(time.perf_counter() - start)
+        return statistics.median(durations[warmup:] or durations)
     finally:
         torch.set_num_threads(previous)

@@ -172,7 +172,7 @@ def cpu_times(cpus: set[int], stat: Path = PROC_STAT) -> CpuTimes | None:
 
 
 def idle_cores(
-    window_s: float = 0.3, files: CgroupFiles | None = None, stat: Path = PROC_STAT
+    window_s: float = 0.1, files: CgroupFiles | None = None, stat: Path = PROC_STAT
 ) -> int:
     """Usable cores less those other processes kept busy over the next `window_s` seconds.
 
