@@ -4,24 +4,26 @@
 # sweeps a value; `dvc params diff` shows what changed.
 
 record:
-  tasks: lift,stack,pick-place-can   # recorded, and learned one stage per task in this order
+  # Three tasks the policy learns to >= 60 % right after their stage when it sees the objects'
+  # poses (lift, the can, the door), so that forgetting can show (docs/RESULTS.md).
+  tasks: lift,pick-place-can,door    # recorded, and learned one stage per task in this order
   pretrain_tasks: ""   # recorded too, for runs with `--pretrain-tasks` in their options; "" none
-  demos_per_task: 10
+  demos_per_task: 15
   image_size: 64                     # 64 px trains ~2x faster than 84 px on the CPU
   cameras: agentview,eye_in_hand
   format: hdf5
   seed: 0
-  state: robot                       # or robot+objects: the objects' poses too (hdf5)
+  state: robot+objects               # the robot state and the objects' poses (or robot)
 
 annotate:
   workers: 1
-  state: robot                       # observation.state: robot, or robot+objects
+  state: robot+objects               # observation.state: robot+objects, or robot
   skill_names: object                # or action: skills named "grasp", not "grasp the can"
 
 # A TrainConfig (train/config.py), read by `sce-train --config params.yaml --config-section train`;
 # method and seed come from the matrix below.
 train:
-  threads: 2
+  threads: null         # the cores idle when training starts (train/cores.py)
   data:
     chunk: 8
     replay_per_task: 5
@@ -35,7 +37,7 @@ train:
     adapter_dim: 16
     transition_experts: 4
   optim:
-    steps_per_stage: 1500
+    steps_per_stage: 2000
     batch_size: 32
     lr: 0.001
     warmup_steps: 50
@@ -44,8 +46,8 @@ train:
     checkpoint_every: 200
 
 evaluate:
-  episodes: 10        # per task and stage; the paper uses 50 (docs/EVALUATION.md, "Episodes")
-  final_episodes: 20  # per task at the last stage: it alone decides Final SR
+  episodes: 5         # per task and stage; the paper uses 50 (docs/EVALUATION.md, "Episodes")
+  final_episodes: 10  # per task at the last stage: it alone decides Final SR
   workers: 2
 
 # One training run per entry, named <method>-s<seed> by convention: the stages train@<name>

@@ -45,12 +45,12 @@ class DataConfig:
     the simulated suite, docs/TRAINING.md).
     cache_frames_mb: decoded frames are kept in memory up to this size.
     workers: DataLoader worker processes decoding JPEGs (0: in the training process).
-    normalizer: how states and actions are scaled, the same for every method. "fixed" (the
-        default) keeps the stored units: SI states and the controller's actions in [-1, 1],
-        the same numbers at every stage and for every task; "first" fits mean and std once, on
-        the first data the policy trains on (the pretraining corpus, else stage 1), and keeps
-        them; "per-stage" refits them on each stage's data (current tasks + replay), the older
-        behaviour. docs/TRAINING.md says why "fixed" is the default.
+    normalizer: how states and actions are scaled, the same at every stage for every method.
+        "first" (the default) fits mean and std once, on the first data the policy trains on
+        (the pretraining corpus, else stage 1), and keeps them; "fixed" keeps the stored units
+        (SI states, the controller's actions in [-1, 1]); "per-stage" refits them on each
+        stage's data (current tasks + replay), the older behaviour. docs/TRAINING.md has the
+        measurement behind the default.
     """
 
     chunk: int = 8
@@ -61,7 +61,7 @@ class DataConfig:
     augment_shift: int = 0
     cache_frames_mb: int = 2048
     workers: int = 0
-    normalizer: NormalizerFit = "fixed"
+    normalizer: NormalizerFit = "first"
 
     def __post_init__(self) -> None:
         if self.normalizer not in get_args(NormalizerFit):
