@@ -9,8 +9,9 @@
 (b) DETE overhead: the `sce` step time over the `er` step time, both through the trainer.
     Target <= 1.3x.
 
-Each repeat runs er-trainer, er-floor, sce-trainer, sce-floor (the order of the methods
-alternates between repeats); every ratio is taken per repeat and reported as the median over
+Each repeat runs the trainer for er and for sce (the order alternates between repeats), with a
+floor step between every two trainer steps (`train_timing.StepClock`), so trainer and floor
+are timed under the same load; every ratio is taken per repeat and reported as the median over
 the repeats with its min and max. The threads are fixed for the whole benchmark: the trainer's
 default at the start (`train.cores.training_threads`) unless --threads is given.
 
@@ -27,7 +28,7 @@ from pathlib import Path
 import torch
 from results_file import merge_results  # bench/ is on sys.path
 from spread import QUICK_HELP, Spread, ratios
-from train_timing import config, floor_step, make_shards, time_trainer
+from train_timing import Floor, config, make_shards, time_trainer
 
 from train.cores import training_threads
 
@@ -52,18 +53,24 @@ def main() -> None:
         args.batch, args.repeats, args.threads = 8, 1, 1
     threads = args.threads or training_threads(None)
     torch.set_flush_denormal(True)
+    trainer_s: dict[str, list[float]] = {m: [] for m in METHODS}
+    floor_s: dict[str, list[float]] = {m: [] for m in METHODS}
     with tempfile.TemporaryDirectory() as scratch:  # the recording, when one is made
         shards = args.shards or make_shards(Path(scratch), args.demos, args.image_size)
-        trainer_s: dict[str, list[float]] = {m: [] for m in METHODS}
-        floor_s: dict[str, list[float]] = {m: [] for m in METHODS}
+        # An untimed run per method gives the floor its policy and batches (and warms up).
+        last = {m: time_trainer(shards, config(m, args.steps, args.batch, threads), args.warmup)
+                for m in METHODS}
         for repeat in range(args.repeats):
             for method in METHODS if repeat % 2 == 0 else METHODS[::-1]:
                 cfg = config(method, args.steps, args.batch, threads)
-                timing = time_trainer(shards, cfg, args.warmup)
+                floor = Floor(last[method].policy, last[method].batches, cfg)
+                timing = time_trainer(shards, cfg, args.warmup, floor)
+                assert timing.floor_seconds_per_step is not None
                 trainer_s[method].append(timing.seconds_per_step)
-                floor_s[method].append(floor_step(timing, cfg, args.steps, args.warmup, threads))
+                floor_s[method].append(timing.floor_seconds_per_step)
+                last[method] = timing
                 print(f"repeat {repeat} {method}: trainer {timing.seconds_per_step * 1e3:.1f} ms, "
-                      f"floor {floor_s[method][-1] * 1e3:.1f} ms per step", flush=True)
+                      f"floor {timing.floor_seconds_per_step * 1e3:.1f} ms per step", flush=True)
     er = ratios(floor_s["er"], trainer_s["er"])
     sce = ratios(floor_s["sce"], trainer_s["sce"])
     overhead = ratios(trainer_s["sce"], trainer_s["er"])

@@ -4,14 +4,14 @@
 `taskset` mask or a cgroup CPU quota (Docker's `--cpus`, Kubernetes' CPU limits) give fewer.
 Torch starts one intra-op thread per counted CPU; a team larger than the cores it gets spends
 its time waiting at the barrier of every operator for the thread that is not running (measured
-here: a training step 45x slower with 2 threads on 2 cores beside one busy process). So the
-count is the affinity mask, capped by the quota, and the project's own parallel pieces
-(evaluation workers, DataLoader workers, distributed ranks) divide it instead of each taking
-all of it.
+here beside one busy process on 2 cores: a batch-32 step 2.4-7.6 s with 2 threads, 0.33-0.47 s
+with 1; docs/BENCHMARKS.md). So the count is the affinity mask, capped by the quota, and the
+project's own parallel pieces (evaluation workers, DataLoader workers, distributed ranks)
+divide it instead of each taking all of it.
 
-Cores that other processes keep busy are not usable either: one thread of a team that shares
-its core with a running process stalls the whole team (measured here, docs/BENCHMARKS.md). So
-training threads default to the cores that were idle over a short sample of `/proc/stat`.
+Cores that other processes keep busy are not usable either, for the same reason: one thread
+of a team that shares its core with a running process stalls the whole team. So training
+threads default to the cores that were idle over a short sample of `/proc/stat`.
 
 Paths are arguments, so that tests can point the module at files of their own; `evaluate/` uses
 it without importing the trainer.
