@@ -78,7 +78,9 @@ def evaluate_command(
     threads: Annotated[
         int,
         typer.Option(help="torch threads per process while a policy runs (batch-1 inference "
-                     "is fastest on 1; 0 keeps torch's default)."),
+                     "is fastest on 1; 0: torch's default in this process, an equal share of "
+                     "the cores in each worker). Workers x threads are kept within the cores "
+                     "the process may use."),
     ] = 1,
     policy_loader: Annotated[
         str,
