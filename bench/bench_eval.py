@@ -8,9 +8,10 @@ observations the policy replans from (one step in H); the bare loop is timed twi
 same steps (the ratio: what `evaluate` adds per step, chunking, the receding horizon,
 bookkeeping) and drawing every step (the speedup that skipping the unseen frames gives).
 Environment construction is outside the timings (each loop gets a fresh one); the three loops
-alternate within each of `--repeats` repeats (the machine is shared) and each ratio is reported
-as the median over the repeats with its min and max. Prints the ratio (target >= 0.8) and the
-speedup and merges them into bench/results.json under "evaluate".
+alternate within each of `--repeats` repeats, in an order that rotates (the machine is
+shared), and each ratio is reported as the median over the repeats with its min and max.
+Prints the ratio (target >= 0.8) and the speedup and merges them into bench/results.json
+under "evaluate".
 
     .venv/bin/python bench/bench_eval.py [--task lift] [--episodes 2] [--repeats 5] [--quick]
 """
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -103,18 +105,27 @@ def main() -> None:
         args.episodes, args.repeats, args.image_size, args.max_steps = 1, 1, 32, 24
     chunk = ConstantPolicy().chunk
     seeds = [eval_seed(args.task, e) for e in range(args.episodes)]
-    bare_rates, every_rates, eval_rates = [], [], []
-    steps_bare = steps_every = steps_eval = 0
-    for _ in range(args.repeats):
+
+    def bare_run(draw_every: int) -> tuple[int, float]:
         # A fresh environment for every loop, as the evaluation's worker makes its own.
         with make_env(args.task, cameras=CAMERAS, image_size=args.image_size) as env:
-            steps_bare, seconds = bare_loop(env, seeds, chunk, args.max_steps)
-        bare_rates.append(steps_bare / seconds)
-        with make_env(args.task, cameras=CAMERAS, image_size=args.image_size) as env:
-            steps_every, seconds = bare_loop(env, seeds, 1, args.max_steps)
-        every_rates.append(steps_every / seconds)
-        steps_eval, seconds = rollout_loop(args.task, seeds, args.image_size, args.max_steps)
-        eval_rates.append(steps_eval / seconds)
+            return bare_loop(env, seeds, draw_every, args.max_steps)
+
+    loops: dict[str, Callable[[], tuple[int, float]]] = {
+        "bare": lambda: bare_run(chunk),
+        "every": lambda: bare_run(1),
+        "eval": lambda: rollout_loop(args.task, seeds, args.image_size, args.max_steps),
+    }
+    rates: dict[str, list[float]] = {name: [] for name in loops}
+    steps: dict[str, int] = {}
+    names = list(loops)
+    for repeat in range(args.repeats):
+        # The order rotates between repeats, so no loop always runs first or after another.
+        for name in names[repeat % 3 :] + names[: repeat % 3]:
+            steps[name], seconds = loops[name]()
+            rates[name].append(steps[name] / seconds)
+    bare_rates, every_rates, eval_rates = rates["bare"], rates["every"], rates["eval"]
+    steps_bare, steps_every, steps_eval = steps["bare"], steps["every"], steps["eval"]
     if not steps_bare == steps_every == steps_eval:
         raise SystemExit(
             f"the loops ran different episodes: {steps_bare}, {steps_every}, {steps_eval} steps"
