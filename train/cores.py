@@ -4,7 +4,7 @@
 `taskset` mask or a cgroup CPU quota (Docker's `--cpus`, Kubernetes' CPU limits) give fewer.
 Torch starts one intra-op thread per counted CPU; a team larger than the cores it gets spends
 its time waiting at the barrier of every operator for the thread that is not running (measured
-here beside one busy process on 2 cores: a batch-32 step 2.4-7.6 s with 2 threads, 0.33-0.47 s
+here beside one busy process on 2 cores: a batch-32 step 2.4-7.6 s with 2 threads, 0.25-0.47 s
 with 1; docs/BENCHMARKS.md). So the count is the affinity mask, capped by the quota, and the
 project's own parallel pieces (evaluation workers, DataLoader workers, distributed ranks)
 divide it instead of each taking all of it.
