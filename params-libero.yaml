@@ -36,7 +36,7 @@ annotate:
   skill_names: object
 
 train:
-  threads: 2
+  threads: null         # the cores idle when training starts (train/cores.py)
   data:
     chunk: 8
     replay_per_task: 5     # the paper's protocol

@@ -8,6 +8,8 @@ RUN_DIR/
   skillbase.json         the skill base the run last trained with (a copy)
   checkpoints/stage_XX.pt  the policy after stage XX; last.pt the resumable in-stage state
   offline/stage_XX.json  offline metrics of every task seen by stage XX
+  normalizer/stage_XX.json  the state/action statistics stage XX trained with
+  threads.json           the torch thread count chosen at the start (`threads: null`)
   tb/                    TensorBoard logs
 ```
 """
@@ -67,6 +69,11 @@ class RunDir:
 
     def offline_metrics(self, stage: int) -> Path:
         return self.root / "offline" / f"stage_{stage:02d}.json"
+
+    @property
+    def threads(self) -> Path:
+        """The torch thread count chosen at the run's start (`threads: null`), kept for resumes."""
+        return self.root / "threads.json"
 
     def normalizer(self, stage: int) -> Path:
         """The state/action statistics stage `stage` trained and is evaluated with."""

@@ -28,6 +28,7 @@ from tqdm import tqdm
 
 from train.checkpoint import load_checkpoint, save_checkpoint
 from train.config import TrainConfig, dump_config, load_config
+from train.cores import local_ranks, training_threads
 from train.dataset import build_samples, decode_jpeg, skill_key, stage_loader, step_rng
 from train.distributed import DistContext, init_distributed
 from train.errors import TrainError
@@ -455,20 +456,27 @@ def _carry_normalizer(config: TrainConfig, state: RunState, data: dict[str, Any]
         state.normalizer = Normalizer.from_json(data)
 
 
+def _threads(run: RunDir, config: TrainConfig, context: DistContext) -> int:
+    """torch threads for this run. `threads: null` takes the cores idle at the run's start
+    (`train.cores`) and keeps that number in the run, so a resumed or continued run computes
+    with the same count: a different count changes the order of float sums, and with it the
+    weights' last bits."""
+    stored = run.threads
+    if config.threads is None and stored.is_file():
+        return int(json.loads(stored.read_text(encoding="utf-8"))["threads"])
+    threads = training_threads(config.threads, config.data.workers, local_ranks(context.world))
+    if config.threads is None and context.main:
+        atomic_write_text(stored, json.dumps({"threads": threads}) + "\n")
+    return threads
+
+
 def train(request: TrainRequest) -> RunDir:
     """Run (or resume, or continue) a whole stream; returns the run directory."""
     context = init_distributed(request.config.device)
-    # threads None: the cores idle now, shared with DataLoader workers and ranks (train.cores)
-    from train.cores import local_ranks, training_threads
-
-    torch.set_num_threads(
-        training_threads(
-            request.config.threads, request.config.data.workers, local_ranks(context.world)
-        )
-    )
     torch.set_flush_denormal(True)  # denormals slowed CPU training ~2x in measurements here
     run, plan, index = _prepare_run(request, context)
     config = request.config
+    torch.set_num_threads(_threads(run, config, context))
     torch.manual_seed(config.seed)
     completed = set(run.completed_stages())
     state: RunState | None = None

@@ -346,3 +346,14 @@ def test_pretraining_tasks_can_come_from_the_streams_own_shards(
     with pytest.raises(TrainError, match="no pretraining task door"):
         _run(shards, tmp_path / "bad2", tiny_config("er", steps=2),
              stage_tasks=["lift"], pretrain_tasks=["door"])
+
+
+def test_an_automatic_thread_count_is_kept_for_the_resume(shards: Path, tmp_path: Path) -> None:
+    config = replace(tiny_config("er", steps=1), threads=None)
+    run = _run(shards, tmp_path / "auto", config, stage_tasks=["lift"])
+    chosen = json.loads(run.threads.read_text())["threads"]
+    assert chosen >= 1 and torch.get_num_threads() == chosen
+    run.threads.write_text(json.dumps({"threads": 1}))  # as if the first start found one core
+    (run.root / "checkpoints" / "stage_00.pt").unlink()
+    _run(shards, run.root, config, stage_tasks=["lift"], resume=True)
+    assert torch.get_num_threads() == 1
