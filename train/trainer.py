@@ -1,10 +1,10 @@
 """The `sce-train` recipe: learn a task stream stage by stage (paper Sec. 4.1 protocol).
 
 For each stage: read only that stage's episodes (its tasks plus replay), scale them with the
-fixed normaliser (`data.normalizer`: the stored units, or statistics fit once; `per-stage` refits
-them on each stage), add experts for the skills (or tasks) seen for the first time, train a
-fixed number of updates, save the stage checkpoint and the offline metrics, then hand over to
-the evaluator.
+normaliser kept for the whole stream (`data.normalizer`: statistics fit once on the first data,
+or the stored units; `per-stage` refits them on each stage), add experts for the skills (or
+tasks) seen for the first time, train a fixed number of updates, save the stage checkpoint and
+the offline metrics, then hand over to the evaluator.
 A kill at any point resumes from `last.pt` with the same result: every batch, noise sample and
 augmentation is a function of (seed, stage, step), and the optimiser state is checkpointed.
 """
