@@ -74,8 +74,14 @@ def test_drift_anchor_and_alpha_analyses(shards: Path, tmp_path: Path) -> None:
     assert lift_alpha["relative_decrease"] != 0  # alpha does move with the gripper
     assert len(alpha["tasks"]["lift"]["profile"]) == 2 * alpha["window"] + 1
 
+    # Sec. 4.5's form, each frame over its skill's mean: the drifting expert reports alpha only
+    pooled = alpha["pooled"]
+    assert set(pooled) == {"alpha"} and pooled["alpha"]["transitions"] > 0
+    assert len(pooled["alpha"]["mean"]) == 2 * alpha["profile_window"] + 1
+    assert "normalised" in lift_alpha and "alpha" in lift_alpha["normalised"]
+
     written = {p.name for p in plot_run(run_dir)}
-    assert written == {"drift.png", "state_gap.png", "alpha.png"}
+    assert written == {"drift.png", "state_gap.png", "alpha.png", "alpha_boundary.png"}
     for name in written:
         assert (run_dir / "plots" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert any(m.startswith("drift lift") for m in messages)
