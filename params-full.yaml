@@ -9,7 +9,7 @@
 # diagonal to >= 50 % on 5 of 9 tasks. Measured on 2 cores for er-s0: record ~22 min (225
 # demos), annotate ~10 s, training 35 min (~3.9 min per stage), evaluation 18 min: ~55 min
 # per run, ~14 h for the 16.
-# Run it run by run, seed 0 of the main table first (docs/RESULTS.md, "The full profile"):
+# Run it run by run, seed 0 of the main table first (docs/results/history/full-profile.md):
 #   cp params-full.yaml params.yaml
 #   for run in er-s0 sce-s0 sequential-s0 task-moe-s0 ...; do dvc repro evaluate@$run; done
 #   dvc repro

@@ -3,7 +3,7 @@
 # earlier task, evaluation from LIBERO's fixed initial states at its 600-step horizon.
 # Needs the libero extra (`make setup-libero`). Run it with
 #   cp params-libero.yaml params.yaml && dvc repro
-# Sized for 2 CPU cores (measured runtime in docs/RESULTS.md). What sizes it: LIBERO's kitchen
+# Sized for 2 CPU cores (measured runtime in docs/results/history/libero-goal.md). What sizes it: LIBERO's kitchen
 # renders at ~22 steps/s with one 64 px camera, ~14 with two, ~78 with none, so a failed
 # 600-step episode costs ~30 s; evaluation is 55 task-stage cells (the lower triangle of R).
 
@@ -63,7 +63,7 @@ evaluate:
   final_episodes: 2        # the last stage (Final SR)
   workers: 2
 
-# One seed each: a run takes ~30 min here (docs/RESULTS.md).
+# One seed each: a run takes ~30 min here (docs/results/history/libero-goal.md).
 runs:
   sequential-s0: {method: sequential, seed: 0, options: ""}
   er-s0: {method: er, seed: 0, options: ""}
