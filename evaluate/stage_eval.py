@@ -237,18 +237,20 @@ def evaluate_stage(
     if progress and jobs:
         progress(f"stage {stage}: {len(jobs)} episodes to run over {len(tasks)} task(s)")
     total = len(tasks) * episodes
+    # counted once from what is stored, then per finished episode (not recounted every line)
+    finished = sum(len(results) for results in done.values())
+    wins = sum(r.success for results in done.values() for r in results.values())
     for result in run_jobs(
         factory, jobs, settings.workers, policy=policy, threads=settings.threads
     ):
         append_json_line(folder / f"{result.task}.jsonl", result.to_json())
         done[result.task][result.episode] = result
+        finished, wins = finished + 1, wins + result.success
         if progress:
             outcome = "success" if result.success else "failure"
-            finished = [r for results in done.values() for r in results.values()]
-            wins = sum(r.success for r in finished)
             progress(
                 f"stage {stage} {result.task} episode {result.episode}: {outcome} "
-                f"({len(finished)}/{total} episodes, {wins} successes)"
+                f"({finished}/{total} episodes, {wins} successes)"
             )
     stage_result = StageResult(
         stage,
