@@ -80,15 +80,26 @@ def old_tasks(run: RunInfo, final_stage: int) -> list[tuple[str, int]]:
 
 
 def _samples(
-    run: RunInfo, task: str, policy: ChunkPolicy, limit: int
+    run: RunInfo, task: str, policy: ChunkPolicy, limit: int, fill: bool = False
 ) -> tuple[list[DemoEpisode], str]:
+    """Up to `limit` held-out demos of `task` (its training demos when none were held out).
+    With `fill`, training demos make up the count the held-out ones fall short of: alpha
+    describes where the gate moves on demonstrated observations, and one held-out demo per
+    task gives too few transitions for an interval."""
     if run.shards is None:
         raise EvaluateError(f"{run.path}: stages.json names no shards folder")
     heldout = run.heldout.get(task)
-    episodes = task_episodes(
-        run.shards, task, heldout, tuple(policy.cameras), policy.image_size, limit
-    )
-    return episodes, "heldout" if heldout is not None else "train"
+    cameras, size = tuple(policy.cameras), policy.image_size
+    episodes = task_episodes(run.shards, task, heldout, cameras, size, limit)
+    if heldout is None:
+        return episodes, "train"
+    if not fill or len(episodes) >= limit:
+        return episodes, "heldout"
+    known = {e.episode_id for e in episodes}
+    every = task_episodes(run.shards, task, None, cameras, size, limit + len(known))
+    extra = [e for e in every if e.episode_id not in known]
+    added = extra[: limit - len(episodes)]
+    return episodes + added, f"heldout ({len(episodes)}) + train ({len(added)})"
 
 
 def drift_analysis(
@@ -179,7 +190,7 @@ def alpha_analysis(
     tasks: dict[str, Any] = {}
     pooled: dict[str, list[np.ndarray]] = {"alpha": [], "share": []}
     for task in run.tasks:
-        episodes, source = _samples(run, task, policy, settings.alpha_episodes)
+        episodes, source = _samples(run, task, policy, settings.alpha_episodes, fill=True)
         fusions = [episode_fusion(policy, e) for e in episodes]
         if any(f is None for f in fusions):
             return {"available": False, "reason": "the policy reports no alpha (no DETE)"}

@@ -74,6 +74,12 @@ def evaluate_command(
     alpha: Annotated[
         bool, typer.Option(help="Also measure DETE's alpha at skill transitions (Fig. 5).")
     ] = False,
+    alpha_episodes: Annotated[
+        int,
+        typer.Option(help="With --alpha: demos per task, the held-out ones first, then "
+                     "training demos up to this count (more demos, more transitions, a "
+                     "narrower band)."),
+    ] = AnalysisSettings.alpha_episodes,
     device: Annotated[str, typer.Option(help="Device the policy runs on (cpu, cuda).")] = "cpu",
     threads: Annotated[
         int,
@@ -129,7 +135,7 @@ def evaluate_command(
                 load_run(run_dir),
                 AnalysisSettings(
                     exec_steps=exec_steps, device=device, loader=policy_loader,
-                    threads=threads or None,
+                    threads=threads or None, alpha_episodes=alpha_episodes,
                 ),
                 drift=drift,
                 alpha=alpha,

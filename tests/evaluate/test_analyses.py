@@ -66,6 +66,8 @@ def test_drift_anchor_and_alpha_analyses(shards: Path, tmp_path: Path) -> None:
     alpha = results["alpha"]
     assert alpha["available"] and set(alpha["tasks"]) == {"lift", "stack"}
     assert alpha["tasks"]["stack"]["source"] == "train"  # no held-out stack demos
+    # one held-out lift demo; the training demo makes up alpha_episodes = 2
+    assert alpha["tasks"]["lift"]["source"] == "heldout (1) + train (1)"
     lift_alpha = alpha["tasks"]["lift"]
     assert lift_alpha["near_frames"] > 0 and lift_alpha["inside_frames"] > 0
     assert lift_alpha["relative_decrease"] == pytest.approx(
