@@ -63,7 +63,7 @@ class RunSummary:
     sync_warnings: dict[str, int] = field(default_factory=dict)  # input path -> warnings
     demo_seconds: float = 0.0  # the episodes' duration (span plus one frame period)
     skills_added: int = 0
-    skills_reused: int = 0
+    skills_reused: int = 0  # segments in the shards assigned to a skill that existed before
     skipped: list[dict[str, str]] = field(default_factory=list)
     duplicates: int = 0
     sequences: dict[str, list[str]] = field(default_factory=dict)  # task -> first episode's skills
@@ -200,21 +200,29 @@ class _Run:
                  if s.id not in self.hidden}
         candidates = ground_all(self.grounder, episode.views, list(known.values()))
         assigned: list[tuple[int, str]] = []
+        added: set[int] = set()
         for candidate in candidates:
             name, description = candidate.name, candidate.description
             if candidate.existing_id in known:
-                name = known[candidate.existing_id].name  # counted against the named skill
+                name = known[candidate.existing_id].name  # assigned to the named skill
             assignment = self.session.match_or_add(
-                name, description, task=episode.task, episode=episode.episode_id
+                name, description, task=episode.task, episode=episode.episode_id, count=False
             )
             self.hidden.discard(assignment.skill.id)
             if assignment.added:
                 self.summary.skills_added += 1
-            else:
-                self.summary.skills_reused += 1
+                added.add(assignment.skill.id)
             assigned.append((assignment.skill.id, assignment.skill.name))
         phase1 = len(episode.segments)
         segments, skills = merge_same_skill(episode.segments, assigned)
+        # The skill base counts the segments the shards hold (one per run of a skill), not
+        # Phase 1's pieces of them; the first segment of a skill this episode added is not a reuse.
+        for skill_id, _ in skills:
+            self.session.count_segments(skill_id)
+            if skill_id in added:
+                added.discard(skill_id)
+            else:
+                self.summary.skills_reused += 1
         episode = dataclasses.replace(episode, segments=segments, skills=skills)
         task_index = self.manifest.task_index(episode.task)
         index = len(self.manifest.episodes) + len(self.entries)

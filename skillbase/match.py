@@ -106,11 +106,15 @@ class Session:
         return bool(self._added or self._aliased or self._counted)
 
     def match_or_add(
-        self, name: str, description: str = "", *, task: str, episode: str
+        self, name: str, description: str = "", *, task: str, episode: str, count: bool = True
     ) -> Assignment:
         """Assign one segment's candidate skill `name`; add it when nothing matches.
 
         description is kept only for a new skill. task/episode become its `first_seen`.
+        count: count the candidate as one segment of its skill. False leaves that to
+        `count_segments`, for a caller whose stored segments are not its candidates (an
+        annotation run merges adjacent candidates of one skill into one segment, and the count
+        says how many segments of the skill the shards hold).
         """
         key = canonical_name(name)
         if not key:
@@ -133,11 +137,22 @@ class Session:
             aliases = tuple(sorted((*aliases, alias)))
             self._aliased.add((skill_id, alias))
             self._by_alias.setdefault(canonical_name(alias), skill_id)
-        skill = dataclasses.replace(skill, aliases=aliases, count=skill.count + 1)
-        self._skills[skill_id] = skill
-        self._counted[skill_id] = self._counted.get(skill_id, 0) + 1
+        self._skills[skill_id] = skill = dataclasses.replace(skill, aliases=aliases)
+        if count:
+            skill = self.count_segments(skill_id)
         added = matched_by == "new"
         return Assignment(skill=skill, added=added, matched_by=matched_by, score=score)
+
+    def count_segments(self, skill_id: int, segments: int = 1) -> Skill:
+        """Count `segments` more segments of skill `skill_id`; returns the skill as it is now."""
+        if not 0 <= skill_id < len(self._skills):
+            raise SkillBaseError(f"no skill {skill_id} to count (the base has {len(self._skills)})")
+        if segments < 1:
+            raise SkillBaseError(f"a count of {segments} segments is not positive")
+        skill = self._skills[skill_id]
+        self._skills[skill_id] = skill = dataclasses.replace(skill, count=skill.count + segments)
+        self._counted[skill_id] = self._counted.get(skill_id, 0) + segments
+        return skill
 
     def _add(self, key: str, description: str, *, task: str, episode: str) -> int:
         skill = Skill(

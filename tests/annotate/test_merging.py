@@ -6,6 +6,7 @@ from __future__ import annotations
 import itertools
 import json
 import shutil
+from collections import Counter
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -58,3 +59,29 @@ def test_the_shards_of_a_real_demo_hold_skills_not_pauses(tmp_path: Path) -> Non
     sequence = summary.sequences[episode["task"]]
     assert sequence.count("grasp object") == 4 and sequence.count("release object") == 4
     assert all(a != b for a, b in itertools.pairwise(sequence))
+
+
+def test_skill_counts_are_the_merged_segments_of_the_shards(tmp_path: Path) -> None:
+    """The skill base counts, per skill, the segments the shards hold (after merging), in the
+    skill and in its version's history; added + reused skills are the shards' segments."""
+    demos = tmp_path / "demos"
+    demos.mkdir()
+    for name in ("rs101_panda_pick-place.hdf5", "rs141_panda_lift.hdf5"):
+        shutil.copy2(HUMAN / name, demos)
+    out = tmp_path / "shards"
+    summary = annotate(demos, out, AnnotateConfig(), progress=False)
+    assert summary.segments < summary.phase1_segments  # merging happened
+    segments: set[tuple[str, int, int]] = set()
+    for part in sorted(out.glob("data/*/*.parquet")):
+        table = pq.read_table(part, columns=["episode_id", "segment_index", "skill_id"])
+        segments |= set(zip(*table.to_pydict().values(), strict=True))
+    in_shards = Counter(skill for _, _, skill in segments)
+    assert sum(in_shards.values()) == summary.segments
+    base = json.loads((out / "skillbase.json").read_text())
+    assert {s["id"]: s["count"] for s in base["skills"]} == dict(in_shards)
+    counted: Counter[int] = Counter()
+    for entry in base["history"]:
+        counted.update({int(k): v for k, v in entry["counted"].items()})
+    assert counted == in_shards
+    assert summary.skills_added == len(in_shards)
+    assert summary.skills_added + summary.skills_reused == summary.segments

@@ -89,6 +89,25 @@ def test_build_makes_one_version_with_its_history_entry() -> None:
     assert grown.skills[2].created_in_version == 2 and grown.history[1].added == (2,)
 
 
+def test_a_caller_that_merges_candidates_counts_the_segments_itself() -> None:
+    """count=False assigns without counting; count_segments counts what the caller stores
+    (an annotation run: one segment per run of one skill), in the skill and the history."""
+    session = Session(SkillBase.empty())
+    names = ["reach the cube", "reach cube", "grasp the cube", "reach the cube"]
+    got = [session.match_or_add(n, task="t", episode="e", count=False) for n in names]
+    assert [g.skill.id for g in got] == [0, 0, 1, 0] and [g.skill.count for g in got] == [0] * 4
+    assert got[0].added and not got[1].added
+    assert session.count_segments(0, 2).count == 2 and session.count_segments(1).count == 1
+    base = session.build(run="r", updated=T0)
+    assert [s.count for s in base.skills] == [2, 1]
+    assert base.history[0].counted == {0: 2, 1: 1}
+    assert SkillBase.from_dict(base.to_dict()) == base  # the history accounts for the counts
+    with pytest.raises(SkillBaseError, match="no skill 2"):
+        Session(base).count_segments(2)
+    with pytest.raises(SkillBaseError, match="not positive"):
+        Session(base).count_segments(0, 0)
+
+
 def test_the_embedder_matches_above_the_threshold_and_records_an_alias() -> None:
     base = Session(SkillBase.empty())
     assign(base, "grasp bowl")
