@@ -51,8 +51,8 @@ evaluate:
   workers: 2
 
 # One training run per entry, named <method>-s<seed> by convention: the stages train@<name>
-# and evaluate@<name>, the folder data/runs/<name>. `sce-report` averages runs of a method
-# over their seeds.
+# and evaluate@<name>, the folder data/runs/<name>. `sce-report` makes one row of the runs
+# whose names differ only in -s<seed>, averaged over their seeds.
 runs:
   sequential-s0: {method: sequential, seed: 0, options: ""}
   er-s0: {method: er, seed: 0, options: ""}

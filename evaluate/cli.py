@@ -162,10 +162,16 @@ def report_command(
     out: Annotated[
         Path | None, typer.Option(help="Also write the markdown table to this file.")
     ] = None,
+    baseline: Annotated[
+        str | None,
+        typer.Option(help="A row's label (e.g. sce): the differences table then shows every "
+                     "other row minus this one alone, the effect of what each run changes."),
+    ] = None,
 ) -> None:
-    """Print the comparison table of RUN_DIR... (one row per method)."""
+    """Print the comparison table of RUN_DIR... (one row per label: the run folder's name
+    before `-s<seed>`, else its method; runs of one label are seeds)."""
     try:
-        table = report(run_dirs)
+        table = report(run_dirs, baseline)
     except EvaluateError as error:
         _fail("sce-report", error)
         return

@@ -1,12 +1,15 @@
 """`sce-report`: runs side by side in the paper's table format, with 95 % intervals.
 
-Runs are grouped by method (config.yaml `method`, else stages.json "method", else the folder
-name). A cell is the metric's mean over the method's runs (seeds) and its 95 % bootstrap
-interval (`evaluate.intervals`: over the episodes of every cell of R, and over the runs where
-there are several). Values are percentages with one decimal; a metric a run cannot have (FWT,
-NBT, AUC of a single-stage multitask run) shows "–". A second table gives every pair of
-methods' differences with their intervals, marking those whose interval excludes 0, and one
-sentence generated from these numbers says what the table shows.
+Runs are grouped by label: the folder name before its `-s<seed>` suffix (the DVC convention
+`<label>-s<seed>` of params.yaml's `runs:`, so `sce-predicted-s0` and `sce-predicted-s1` are one
+row and `sce-s0` another), else the method (config.yaml `method`, else stages.json "method",
+else the folder name). A cell is the metric's mean over the row's runs (seeds) and its 95 %
+bootstrap interval (`evaluate.intervals`: over the episodes of every cell of R, and over the
+runs where there are several). Values are percentages with one decimal; a metric a run cannot
+have (FWT, NBT, AUC of a single-stage multitask run) shows "–". A second table gives every pair
+of rows' differences with their intervals (or, with a baseline, each row minus the baseline),
+marking those whose interval excludes 0, and one sentence generated from these numbers says
+what the table shows.
 """
 
 from __future__ import annotations
@@ -72,14 +75,36 @@ def load_summary(run_dir: Path) -> RunSummary:
         run = load_run(run_dir)
         method = run.method or method
         seed = run.seed if run.seed is not None else seed
+    seed_value = int(seed) if seed is not None else None
     return RunSummary(
         path=run_dir,
-        method=str(method) if method else run_dir.name,
-        seed=int(seed) if seed is not None else None,
+        method=run_label(run_dir.name, seed_value, str(method) if method else None),
+        seed=seed_value,
         metrics={key: document["metrics"].get(key) for key, _ in COLUMNS},
         complete=bool(document.get("complete", True)),
         counts=counts_from_document(document),
     )
+
+
+def run_label(name: str, seed: int | None, method: str | None) -> str:
+    """A run's row: `name` without its `-s<seed>` suffix, else the method, else `name`."""
+    suffix = f"-s{seed}"
+    if seed is not None and name.endswith(suffix) and len(name) > len(suffix):
+        return name[: -len(suffix)]
+    return method or name
+
+
+def against(found: Sequence[Difference], baseline: str) -> list[Difference]:
+    """The differences that involve `baseline`, each as other − baseline."""
+    oriented = []
+    for d in found:
+        if d.b == baseline:
+            oriented.append(d)
+        elif d.a == baseline:
+            # + 0.0: a zero difference reads "0.0", not "-0.0"
+            flipped = Interval(-d.interval.high + 0.0, -d.interval.low + 0.0)
+            oriented.append(Difference(d.b, d.a, d.metric, -d.estimate + 0.0, flipped))
+    return oriented
 
 
 def group_by_method(runs: Sequence[RunSummary]) -> dict[str, list[RunSummary]]:
@@ -208,9 +233,10 @@ def summary_sentence(rows: Sequence[MethodRow], found: Sequence[Difference]) -> 
     return "In these runs " + ", and ".join(parts) + " (95 % intervals).\n"
 
 
-def format_table(runs: Sequence[RunSummary]) -> str:
+def format_table(runs: Sequence[RunSummary], baseline: str | None = None) -> str:
     """The markdown tables: Method | FWT ↑ | NBT ↓ | AUC ↑ | Final SR ↑, one row per method with
-    means and 95 % intervals; then the pairwise differences; then one sentence."""
+    means and 95 % intervals; then the pairwise differences (with `baseline`, only each row
+    minus the baseline row: the effect of what that row changes); then one sentence."""
     header = "| Method | " + " | ".join(title for _, title in COLUMNS) + " |"
     rule = "| --- | " + " | ".join("---:" for _ in COLUMNS) + " |"
     lines = [header, rule]
@@ -232,11 +258,17 @@ def format_table(runs: Sequence[RunSummary]) -> str:
         for row in rows
         if row.intervals is not None
     }
-    found = differences(counted) if len(counted) >= 2 else []  # type: ignore[arg-type]
+    every = differences(counted) if len(counted) >= 2 else []  # type: ignore[arg-type]
+    found = every
+    if baseline is not None:
+        if baseline not in {row.method for row in rows}:
+            names = ", ".join(row.method for row in rows)
+            raise EvaluateError(f"baseline {baseline!r} is none of the rows ({names})")
+        found = against(every, baseline)
     if found:
         text += "\n" + format_differences(found)
         text += "\n* the 95 % interval of the difference excludes 0.\n"
-    sentence = summary_sentence(rows, found)
+    sentence = summary_sentence(rows, every)
     if sentence:
         text += "\n" + sentence
     heatmaps = [str(r.path / PLOTS) for r in runs if (r.path / PLOTS).exists()]
@@ -248,8 +280,8 @@ def format_table(runs: Sequence[RunSummary]) -> str:
     return text
 
 
-def report(run_dirs: Sequence[Path]) -> str:
-    """The comparison table of `run_dirs`."""
+def report(run_dirs: Sequence[Path], baseline: str | None = None) -> str:
+    """The comparison table of `run_dirs` (differences against `baseline` alone if given)."""
     if not run_dirs:
         raise EvaluateError("no run directory given")
-    return format_table([load_summary(path) for path in run_dirs])
+    return format_table([load_summary(path) for path in run_dirs], baseline)

@@ -1,4 +1,5 @@
-"""`sce-report`: the paper's table, grouped by method, means with 95 % intervals."""
+"""`sce-report`: the paper's table, one row per label (name before -s<seed>, else method), means
+with 95 % intervals."""
 
 from __future__ import annotations
 
@@ -77,6 +78,30 @@ def test_table_groups_runs_by_method(tmp_path: Path) -> None:
     result = CliRunner().invoke(report_app, [*map(str, runs), "--out", str(out)])
     assert result.exit_code == 0, result.output
     assert out.read_text() == table and result.output == table
+
+
+def test_variants_are_rows_and_a_baseline_gives_their_effects(tmp_path: Path) -> None:
+    keep = [[1.0, None], [1.0, 1.0]]
+    forget = [[1.0, None], [0.0, 1.0]]
+    scores = {"fwt": 1.0, "nbt": 0.0, "auc": 1.0, "final_sr": 1.0}
+    runs = [
+        _evaluated(tmp_path, "sce-s0", "sce", 0, scores, matrix=keep),
+        _evaluated(tmp_path, "sce-adapters-s0", "sce", 0,
+                   {"fwt": 1.0, "nbt": 0.5, "auc": 0.75, "final_sr": 0.5}, matrix=forget),
+        _evaluated(tmp_path, "er-s0", "er", 0, scores, matrix=keep),
+    ]
+    table = report(runs, baseline="sce")
+    rows = [line.split(" |")[0] for line in table.splitlines() if line.startswith("| ")]
+    # one row per name before -s<seed>, though two runs share the method sce
+    assert rows[2:5] == ["| sce", "| sce-adapters", "| er"]
+    # only the differences against the baseline, oriented as row − baseline
+    assert "| sce-adapters − sce | 0.0 [0.0, 0.0] | 50.0 [50.0, 50.0] * |" in table
+    assert "| er − sce |" in table and "er − sce-adapters" not in table
+    assert "sce − sce-adapters" not in table
+    with pytest.raises(EvaluateError, match="baseline 'task-moe' is none of the rows"):
+        report(runs, baseline="task-moe")
+    result = CliRunner().invoke(report_app, [*map(str, runs), "--baseline", "sce"])
+    assert result.exit_code == 0 and result.output == table
 
 
 def test_a_run_without_metrics_is_an_error(tmp_path: Path) -> None:
