@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TypeVar
 
 import h5py
 import numpy as np
@@ -33,6 +34,7 @@ from annotate.readers.hdf5_layouts import (
 )
 from annotate.readers.hdf5_meta import NO_INSTRUCTION, FileInfo, file_info, image_convention
 from annotate.rotation import axis_angle_to_quat
+from annotate.sync import clean_stamps
 
 HDF5_MAGIC = b"\x89HDF\r\n\x1a\n"
 # A stored quaternion further than this from unit norm is not an orientation.
@@ -70,13 +72,33 @@ def _required(
 
 
 def _timestamps(group: h5py.Group, frames: int, info: FileInfo) -> np.ndarray:
-    """float64 (T,) seconds from the first frame: recorded simulator times, or frame / rate."""
+    """float64 (T,) seconds, any origin: recorded simulator times, or frame / rate."""
     if TIMESTAMPS not in group:
         return np.arange(frames, dtype=np.float64) / info.control_freq
     times = np.asarray(group[TIMESTAMPS][()], dtype=np.float64)
     if times.ndim != 1:
         raise ValueError(f"timestamps must be 1-D, got shape {times.shape}")
-    return times - times[0] if times.size else times
+    return times
+
+
+def _stamp_order(times: np.ndarray) -> tuple[np.ndarray | None, tuple[str, ...]]:
+    """The frames' order by their recorded stamps, a repeated stamp keeping its last frame, as
+    the ROS readers treat their streams (`annotate.sync.clean_stamps`), and the warnings; None
+    when the stamps already increase (or are not finite, which `validate` names)."""
+    if not np.all(np.isfinite(times)):
+        return None, ()
+    order, warnings = clean_stamps(TIMESTAMPS, times)
+    return (order, tuple(warnings)) if warnings else (None, ())
+
+
+Rows = TypeVar("Rows", np.ndarray, np.ndarray | None)
+
+
+def _take(rows: Rows, order: np.ndarray | None, count: int) -> Rows:
+    """`rows` in `order`; a dataset whose row count is not the stamps' stays for `validate`."""
+    if order is None or rows is None or rows.shape[0] != count:
+        return rows
+    return rows[order]
 
 
 def _images(group: h5py.Group, info: FileInfo, path: Path) -> dict[str, np.ndarray]:
@@ -159,22 +181,32 @@ def read_demo(
         if objects is not None:
             objects = objects.astype(np.float32)
     _check_unit(eef_quat, source)
-    frames = int(eef_pos.shape[0])
+    times = _timestamps(group, int(eef_pos.shape[0]), info)
+    order, stamp_warnings = _stamp_order(times)
+    count = int(times.shape[0])
+    images = {
+        camera: _take(frames, order, count)
+        for camera, frames in _images(group, info, Path(source.path)).items()
+    }
+    times = _take(times, order, count)
     demo = Demo(
         episode_id=episode_id(source.sha256, source.key),
         task=info.task,
         instruction=info.instruction,
-        timestamps=_timestamps(group, frames, info),
-        images=_images(group, info, Path(source.path)),
-        eef_pos=eef_pos,
-        eef_quat=eef_quat,
-        gripper=gripper,
-        joints=joints,
-        actions=actions,
+        timestamps=times - times[0] if times.size else times,
+        images=images,
+        eef_pos=_take(eef_pos, order, count),
+        eef_quat=_take(eef_quat, order, count),
+        gripper=_take(gripper, order, count),
+        joints=_take(joints, order, count),
+        actions=_take(actions, order, count),
         source=source,
-        # One clock per demo: nothing is resampled, every frame is kept.
-        sync=SyncReport(kept=frames, warnings=() if info.instruction else (NO_INSTRUCTION,)),
-        objects=objects,
+        # One clock per demo: nothing is resampled; the frames go in stamp order.
+        sync=SyncReport(
+            kept=int(times.shape[0]),
+            warnings=(*stamp_warnings, *(() if info.instruction else (NO_INSTRUCTION,))),
+        ),
+        objects=_take(objects, order, count),
         object_names=object_names,
     )
     return validate(demo)

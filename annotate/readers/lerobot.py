@@ -33,6 +33,7 @@ from annotate.readers.lerobot_meta import (
 )
 from annotate.readers.lerobot_roles import Mapping, resolve, rpy_to_quat
 from annotate.readers.video import decode_images, read_frames
+from annotate.sync import clean_stamps
 from annotate.topic_map import load_topic_map
 
 BATCH_ROWS = 64  # rows decoded at a time: bounds memory when rows carry embedded images
@@ -245,13 +246,11 @@ class LeRobotReader:
             raise fail(f"timestamp {err}") from err
         if not np.all(np.isfinite(times)):
             raise fail("timestamps hold NaN or infinite values")
-        steps = np.diff(times)
-        if steps.size and not np.all(steps > 0):
-            k = int(np.argmax(steps <= 0)) + 1
-            raise fail(
-                f"timestamps are not strictly increasing within the episode (frame {k}: "
-                f"{times[k]:.6f} s after {times[k - 1]:.6f} s)"
-            )
+        # Rows in stamp order, a repeated stamp keeping its last row, with a warning each, as
+        # the ROS readers treat their streams; video frames follow the stamps.
+        order, stamp_warnings = clean_stamps("timestamp", times)
+        if stamp_warnings:
+            table, times = table.take(pa.array(order)), times[order]
         values: dict[str, np.ndarray] = {}
         for role, slot in mapping.slots().items():
             if slot.feature not in values:
@@ -292,7 +291,9 @@ class LeRobotReader:
             joints=take("joints").astype(np.float32) if mapping.joints is not None else None,
             actions=take("action").astype(np.float32),
             source=Source(path=str(root), format=self.name, sha256=sha, key=key),
-            sync=SyncReport(reference="timestamp", kept=len(times), warnings=warnings),
+            sync=SyncReport(
+                reference="timestamp", kept=len(times), warnings=(*stamp_warnings, *warnings)
+            ),
         )
         return validate(demo)
 

@@ -772,6 +772,47 @@ def test_sync_warnings_reach_the_summary_and_the_manifest(tmp_path: Path) -> Non
     assert f"{pose}: 1 out-of-order stamps" in warnings and f"{pose}: 1 duplicate" in warnings
 
 
+def _hdf5_with_odd_stamps(demos: Path) -> Path:
+    """A real teleoperation demo whose frames 10 and 11 swap stamps and frame 20 repeats 21's."""
+    import h5py
+
+    path = demos / "lift.hdf5"
+    shutil.copy2(REPO / "tests" / "data" / "robosuite-human" / "rs101_panda_lift.hdf5", path)
+    with h5py.File(path, "r+") as file:
+        times = file["data/demo_1/timestamps"]
+        times[10], times[11] = times[11], times[10]
+        times[20] = times[21]
+    return path
+
+
+def _lerobot_with_odd_stamps(demos: Path) -> Path:
+    """A LeRobot v2.1 dataset whose episode 1 repeats a stamp after a later one."""
+    from tests.annotate.readers import lerobot_fixtures as lf
+
+    return lf.build(demos / "dataset", "v2.1", damage=lf.Damage(backwards_time=1)).root
+
+
+@pytest.mark.parametrize(("write", "stamps", "others"), [
+    (_hdf5_with_odd_stamps, "timestamps", 1),  # robosuite human demos have no instruction
+    (_lerobot_with_odd_stamps, "timestamp", 0),
+], ids=["hdf5", "lerobot"])
+def test_hdf5_and_lerobot_stamp_warnings_reach_the_summary_and_the_manifest(
+    tmp_path: Path, write: Any, stamps: str, others: int
+) -> None:
+    """Out-of-order and repeated stamps are repaired and warned of, not refused: the summary
+    counts them per input, the manifest holds them in full."""
+    demos = tmp_path / "demos"
+    demos.mkdir()
+    odd = write(demos)
+    result = invoke(demos, "--out", tmp_path / "shards", "--quiet")
+    assert int(summary_value(result, "sync warnings")) == 2 + others
+    assert re.search(rf"^  {re.escape(str(odd))}: {2 + others}$", result.stdout, re.MULTILINE)
+    warned = [e["sync_warnings"] for e in manifest(tmp_path / "shards")["episodes"]
+              if any(stamps in w for w in e["sync_warnings"])]
+    assert len(warned) == 1 and warned[0][:2] == [
+        f"{stamps}: 1 out-of-order stamps, sorted", f"{stamps}: 1 duplicate stamps, kept the last"]
+
+
 def test_a_folder_mixing_layouts_fails_early_skips_or_shares_the_eef_layout(
     tmp_path: Path
 ) -> None:

@@ -19,7 +19,7 @@ from annotate.demo import Demo, file_sha256
 from annotate.errors import BadInputError
 from annotate.readers.base import Inspection, ReadOptions
 from annotate.readers.hdf5 import Hdf5Reader
-from annotate.readers.hdf5_meta import libero_language
+from annotate.readers.hdf5_meta import NO_INSTRUCTION, libero_language
 from annotate.rotation import axis_angle_to_quat, quat_to_axis_angle
 from sim import make_env
 from sim.episode import RecordedEpisode
@@ -449,9 +449,11 @@ def _delete(name: str) -> Edit:
     return edit
 
 
-def _swap_timestamps(file: h5py.File) -> None:
+def _swap_and_repeat_stamps(file: h5py.File) -> None:
+    """demo_2: frames 10 and 11 swap stamps; frame 20 repeats frame 21's."""
     times = file["data/demo_2/timestamps"]
     times[10], times[11] = times[11], times[10]
+    times[20] = times[21]
 
 
 def _short_actions(file: h5py.File) -> None:
@@ -492,13 +494,33 @@ DEMO_DAMAGE: dict[str, tuple[Edit, str]] = {
         lambda f: replace_dataset(f, "data/demo_2/timestamps", np.arange(500) * 0.05),
         "500 timestamps",
     ),
-    "non-monotonic": (_swap_timestamps, "not strictly increasing"),
     "nan-timestamp": (_set_value("data/demo_2/timestamps", (4,), np.nan), "not a finite"),
     "zero-length": (_zero_length, "zero-length demo"),
     "text-positions": (_text_positions, "cannot read demo"),
     "not-unit-quat": (_scaled_quaternion, "not unit length"),
     "demo-not-group": (_demo_not_group, "data/demo_2 is not a group"),
 }
+
+
+def test_out_of_order_and_repeated_stamps_are_repaired_with_warnings(tmp_path: Path) -> None:
+    """Like the ROS readers: frames go in stamp order, a repeated stamp keeps its last frame,
+    and the demo's sync warnings count both; the other demos are untouched."""
+    path = edited(RS141, tmp_path / "stamps.hdf5", _swap_and_repeat_stamps)
+    clean, demo, _ = read_all(path)
+    assert clean.sync.warnings == (NO_INSTRUCTION,)
+    assert demo.sync.warnings[:2] == ("timestamps: 1 out-of-order stamps, sorted",
+                                      "timestamps: 1 duplicate stamps, kept the last")
+    with h5py.File(RS141) as original:
+        group = original["data/demo_2"]
+        stamps, positions = group["timestamps"][()], group["obs/robot0_eef_pos"][()]
+        actions = group["actions"][()]
+    order = [*range(10), 11, 10, *range(12, 20), *range(21, len(stamps))]
+    assert demo.length == demo.sync.kept == len(stamps) - 1
+    assert np.all(np.diff(demo.timestamps) > 0)
+    # Frames 10 and 11 traded stamps and places; frame 21 kept the stamp frame 20 repeated.
+    np.testing.assert_allclose(demo.timestamps, np.delete(stamps, 20) - stamps[0])
+    np.testing.assert_array_equal(demo.eef_pos, positions[order].astype(np.float32))
+    np.testing.assert_array_equal(demo.actions, actions[order].astype(np.float32))
 
 
 @pytest.mark.parametrize("damage", list(DEMO_DAMAGE), ids=list(DEMO_DAMAGE))

@@ -249,7 +249,6 @@ BAD_CASES = {
     "missing-mp4": (Damage(), _delete("video", -1), "episode_000002", "video file is missing"),
     "truncated-mp4": (Damage(), _truncate("video", -1), "episode_000002", "cannot open video"),
     "nan-state": (Damage(nan_state=1), None, "episode_000001", "NaN"),
-    "backwards-time": (Damage(backwards_time=1), None, "episode_000001", "not strictly increasing"),
     "zero-length": (Damage(zero_length=1), None, "episode_000001", "zero-length"),
     "short-video": (Damage(short_video=2), None, "episode_000002", "fewer video frames than rows"),
 }
@@ -274,6 +273,29 @@ def test_bad_input_is_one_line(tmp_path: Path, version: str, case: str) -> None:
         expected = "episode_000000" if shared else episode
         assert f"episode {expected}" in message, message
         assert len(good) == int(expected[-1])  # the episodes before the bad one were read
+
+
+@pytest.mark.parametrize("version", ["v2.1", "v3.0"])
+@pytest.mark.parametrize("images", ["image", "video"])
+def test_a_stamp_going_back_is_sorted_with_warnings(
+    tmp_path: Path, version: str, images: str
+) -> None:
+    """Episode 1's frame 5 repeats frame 3's stamp: like the ROS readers, the rows go in stamp
+    order with their images, the repeated stamp keeps its last row, and the demo's sync
+    warnings say so; the other episodes are untouched."""
+    built = build(tmp_path / "ds", version, images=images,  # type: ignore[arg-type]
+                  lengths=(20, 22, 24), damage=Damage(backwards_time=1))
+    first, demo, last = read(built.root)
+    assert first.sync.warnings == last.sync.warnings == ()
+    assert demo.sync.warnings == ("timestamp: 1 out-of-order stamps, sorted",
+                                  "timestamp: 1 duplicate stamps, kept the last")
+    order = [0, 1, 2, 5, 4, *range(6, 22)]  # frame 3 gives way to frame 5, its later repeat
+    assert demo.length == demo.sync.kept == 21 and np.all(np.diff(demo.timestamps) > 0)
+    np.testing.assert_array_equal(demo.eef_pos, built.states[1][order, :3])
+    np.testing.assert_array_equal(demo.actions, built.actions[1][order])
+    # A stored image moves with its row; a video frame is the one at the row's stamp.
+    shown = [read_pattern(image)[1] for image in demo.images["front"]]
+    assert shown == (order if images == "image" else [0, 1, 2, 3, 4, *range(6, 22)])
 
 
 def test_metadata_disagreeing_with_rows(tmp_path: Path) -> None:
