@@ -15,10 +15,11 @@ import numpy as np
 
 from annotate.rotation import relative_rotations
 
-__all__ = ["POSITION_SCALE_M", "ROTATION_SCALE_RAD", "derive_actions"]
+__all__ = ["ACTION_DIM", "POSITION_SCALE_M", "ROTATION_SCALE_RAD", "derive_actions"]
 
 POSITION_SCALE_M = 0.05  # OSC_POSE: an action of 1 moves the end effector 5 cm
 ROTATION_SCALE_RAD = 0.5  # ... and turns it 0.5 rad
+ACTION_DIM = 7  # position delta (3), axis-angle delta (3), gripper command (1)
 
 
 def derive_actions(eef_pos: np.ndarray, eef_quat: np.ndarray, gripper: np.ndarray) -> np.ndarray:
@@ -29,7 +30,7 @@ def derive_actions(eef_pos: np.ndarray, eef_quat: np.ndarray, gripper: np.ndarra
     it never moves by 0.2 of its [0, 1] scale.
     """
     frames = eef_pos.shape[0]
-    actions = np.zeros((frames, 7))
+    actions = np.zeros((frames, ACTION_DIM))
     if frames > 1:
         actions[:-1, :3] = np.diff(eef_pos.astype(np.float64), axis=0) / POSITION_SCALE_M
         actions[:-1, 3:6] = relative_rotations(eef_quat) / ROTATION_SCALE_RAD

@@ -1,14 +1,18 @@
 """Before a run does any work: can the inputs of a folder that mixes formats share one layout?
 
-Every episode of a shards folder has one layout (state names, action width, cameras). Inputs of
-one format nearly always agree; a folder mixing formats (robomimic HDF5 without cameras beside
-ROS bags with two) does not, and finding out at the first bag, after the HDF5 files were read
-and grounded, wastes the work. So when the inputs' formats differ, each input is inspected
-first (its streams and their roles, no frame decoded) and its layout signature (the cameras the
-run would store, whether it has joints) compared with the shards' layout, or, in a new folder,
-with the signature most inputs share. A misfit is an unusable input: the run stops before it
-starts, or `--skip-bad` leaves the misfits out. With `--state eef` the layout does not depend
-on the input (no joints, only the cameras named), so nothing needs checking.
+Every episode of a shards folder has one layout (state names, action width, cameras), and the
+shard writer refuses an episode whose layout differs ("its layout differs from the shards'").
+Inputs of one format nearly always agree; a folder mixing formats (robomimic HDF5 without
+cameras beside ROS bags with two) often does not, and finding out at the first bag, after the
+HDF5 files were read and grounded, wastes the work. So when the inputs' formats differ, each
+input's episode shapes are read first (`Reader.shapes`: metadata and at most the first joints
+and action messages, no frame decoded) and turned into the layouts the run would write, by the
+run's own rule (`prepare.episode_layout`: `--state`, `--cameras`, the joint count, the object
+observation, the action width). An input is a misfit when one of its layouts differs from the
+shards' layout or, in a new folder, from the layout most inputs share, or when it cannot be
+stored as the settings ask (a camera named by `--cameras` or the object observation of
+`--state robot+objects` missing). A misfit is an unusable input: the run stops before it
+starts, or `--skip-bad` leaves the misfits out.
 """
 
 from __future__ import annotations
@@ -19,29 +23,16 @@ from pathlib import Path
 
 from annotate.config import AnnotateConfig
 from annotate.errors import AnnotateError
+from annotate.prepare import episode_layout
 from annotate.readers import get_reader
-from annotate.readers.base import Inspection
 from annotate.readers.detect import detect
 from annotate.shards import Layout
 
-__all__ = ["Misfit", "Signature", "misfits"]
+__all__ = ["Misfit", "describe", "misfits"]
 
-
-@dataclass(frozen=True)
-class Signature:
-    """The part of a layout that `inspect` can tell: the cameras stored, joints or none."""
-
-    cameras: tuple[str, ...]
-    joints: bool
-
-    def describe(self) -> str:
-        cameras = ", ".join(self.cameras) or "none"
-        return f"cameras [{cameras}], {'joints' if self.joints else 'no joints'}"
-
-    @classmethod
-    def of_layout(cls, layout: Layout) -> Signature:
-        joints = any(name.startswith("joint.") for name in layout.state_names)
-        return cls(tuple(layout.cameras), joints)
+_WAYS_ON = "annotate it into another --out{eef}, or pass --skip-bad to leave it out"
+_EEF = (", or the whole folder with --state eef (eef pose and gripper only, the cameras named "
+        "by --cameras)")
 
 
 @dataclass(frozen=True)
@@ -52,20 +43,41 @@ class Misfit:
     reason: str
 
 
-def _signature(report: Inspection, config: AnnotateConfig) -> Signature:
-    roles = {r for s in report.streams if s.role for r in s.role.split("+")}
-    found = tuple(sorted(r.split(":", 1)[1] for r in roles if r.startswith("camera:")))
-    cameras = found if config.pipeline.cameras is None else tuple(config.pipeline.cameras)
-    return Signature(cameras, "joints" in roles)
+def describe(layout: Layout) -> str:
+    """A layout in words: "cameras [a, b], 7 joints, objects (10), action width 7"."""
+    names = layout.state_names
+    joints = sum(name.startswith("joint.") for name in names)
+    objects = len(names) - 8 - joints  # after eef pose (7) and gripper (1), then the joints
+    words = [f"cameras [{', '.join(layout.cameras) or 'none'}]",
+             f"{joints} joints" if joints else "no joints"]
+    if objects:
+        words.append(f"objects ({objects})")
+    words.append(f"action width {layout.action_dim}")
+    return ", ".join(words)
+
+
+def _layouts(path: str, fmt: str, config: AnnotateConfig) -> tuple[Layout, ...] | str:
+    """The layouts of an input's episodes (in episode order), or why it cannot be stored."""
+    layouts: dict[Layout, None] = {}
+    for shape in get_reader(fmt).shapes(Path(path), config.read):
+        try:
+            layouts[episode_layout(shape, config)] = None
+        except ValueError as err:
+            return f"{path}: {err}"
+    return tuple(layouts)
+
+
+def _reason(path: str, layout: Layout, reference: Layout, against: str) -> str:
+    # --state eef keeps the action width: it only helps where the widths agree.
+    eef = _EEF if layout.action_dim == reference.action_dim else ""
+    return (f"{path}: its layout ({describe(layout)}) differs from {against} "
+            f"({describe(reference)}); " + _WAYS_ON.format(eef=eef))
 
 
 def misfits(paths: list[str], config: AnnotateConfig, shards: Layout | None) -> list[Misfit]:
-    """The inputs of `paths` whose layout differs (see the module docstring), in input order.
-
-    An input that cannot be inspected is left to the run, whose reader names the damage.
-    """
-    if config.pipeline.state == "eef":
-        return []
+    """The inputs of `paths` whose layout does not fit (see the module docstring), in input
+    order. An input that cannot be read this far is left to the run, whose reader names the
+    damage."""
     formats: dict[str, str] = {}
     for path in paths:
         try:
@@ -74,29 +86,25 @@ def misfits(paths: list[str], config: AnnotateConfig, shards: Layout | None) -> 
             continue  # unrecognisable: the run names it where it comes
     if len(set(formats.values())) < 2:
         return []
-    signatures: dict[str, Signature] = {}
+    found: dict[str, tuple[Layout, ...]] = {}
+    unfit: dict[str, str] = {}
     for path, fmt in formats.items():
         try:
-            report = get_reader(fmt).inspect(Path(path), config.read)
+            layouts = _layouts(path, fmt, config)
         except AnnotateError:
             continue
-        if not report.missing:  # an input without its roles fails on its own
-            signatures[path] = _signature(report, config)
-    if not signatures:
-        return []
-    if shards is not None:
-        reference, against = Signature.of_layout(shards), "the shards'"
-    else:
-        reference = Counter(signatures.values()).most_common(1)[0][0]
-        against = "most inputs'"
-    return [
-        Misfit(
-            path,
-            f"{path}: its layout ({signature.describe()}) differs from {against} "
-            f"({reference.describe()}); annotate it into another --out, or the whole folder "
-            f"with --state eef (eef pose and gripper only, the cameras named by --cameras), or "
-            f"pass --skip-bad to leave it out",
-        )
-        for path, signature in signatures.items()
-        if signature != reference
-    ]
+        if isinstance(layouts, str):
+            unfit[path] = layouts
+        elif layouts:
+            found[path] = layouts
+    if found:
+        if shards is not None:
+            reference, against = shards, "the shards'"
+        else:  # a tie goes to the first input's, the layout an unchecked run would take
+            reference = Counter(layouts[0] for layouts in found.values()).most_common(1)[0][0]
+            against = "most inputs'"
+        for path, layouts in found.items():
+            other = next((layout for layout in layouts if layout != reference), None)
+            if other is not None:
+                unfit[path] = _reason(path, other, reference, against)
+    return [Misfit(path, unfit[path]) for path in formats if path in unfit]

@@ -18,8 +18,9 @@ from annotate.errors import BadInputError
 from annotate.grounding import MotionSummary, SegmentView
 from annotate.grounding.base import GripperEvent
 from annotate.readers import detect, get_reader
+from annotate.readers.base import EpisodeShape
 from annotate.segment import SegmentResult, segment
-from annotate.shards import state_names
+from annotate.shards import Layout, state_names
 
 
 @dataclass(frozen=True)
@@ -135,31 +136,52 @@ def _views(demo: Demo, result: SegmentResult, key_frames: int) -> tuple[SegmentV
     return tuple(views)
 
 
+def episode_layout(shape: EpisodeShape, config: AnnotateConfig) -> Layout:
+    """The shard layout an episode of this shape gets under the run's settings (`--state`,
+    `--cameras`); ValueError with the one-line reason when it cannot be stored as they ask.
+
+    The one rule for both the run (`prepare_demo`) and the check before it
+    (`annotate.layout_check`), so that the check refuses exactly what the run would.
+    """
+    cameras, mode = config.pipeline.cameras, config.pipeline.state
+    every = [] if mode == "eef" else sorted(shape.cameras)  # "eef": only the cameras named
+    chosen = every if cameras is None else list(cameras)
+    missing = [c for c in chosen if c not in shape.cameras]
+    if missing:
+        raise ValueError(f"no camera {missing} (has {sorted(shape.cameras)})")
+    objects: tuple[str, ...] = ()
+    if mode == "robot+objects":
+        if shape.objects is None:
+            raise ValueError("no object observation (obs/object) for --state robot+objects")
+        objects = shape.objects
+    joints = 0 if mode == "eef" else shape.joints
+    return Layout(state_names(joints, objects), shape.action_dim, tuple(chosen))
+
+
+def demo_shape(demo: Demo) -> EpisodeShape:
+    """The shape of a demo as read."""
+    return EpisodeShape(
+        cameras=tuple(sorted(demo.images)),
+        joints=0 if demo.joints is None else int(demo.joints.shape[1]),
+        action_dim=int(demo.actions.shape[1]),
+        objects=None if demo.objects is None else demo.object_names,
+    )
+
+
 def prepare_demo(demo: Demo, config: AnnotateConfig) -> PreparedEpisode:
     """Phase 1 and encoding of one canonical demo."""
+    try:
+        layout = episode_layout(demo_shape(demo), config)
+    except ValueError as err:
+        raise BadInputError(demo.source.path, str(err), episode=demo.source.key) from err
     result = segment(demo, config.segment)
-    cameras, mode = config.pipeline.cameras, config.pipeline.state
-    every = [] if mode == "eef" else sorted(demo.images)  # "eef": only the cameras named
-    chosen = every if cameras is None else list(cameras)
-    missing = [c for c in chosen if c not in demo.images]
-    if missing:
-        raise BadInputError(
-            demo.source.path, f"no camera {missing} (has {sorted(demo.images)})",
-            episode=demo.source.key,
-        )
+    chosen, mode = layout.cameras, config.pipeline.state
     joints = demo.joints if demo.joints is not None and mode != "eef" else None
     joints = joints if joints is not None else np.zeros((demo.length, 0), np.float32)
     parts = [demo.eef_pos, demo.eef_quat, demo.gripper[:, None], joints]
-    object_names: tuple[str, ...] = ()
     if mode == "robot+objects":
-        if demo.objects is None:
-            raise BadInputError(
-                demo.source.path,
-                "no object observation (obs/object) for --state robot+objects",
-                episode=demo.source.key,
-            )
+        assert demo.objects is not None  # episode_layout refused a demo without
         parts.append(demo.objects)
-        object_names = demo.object_names
     state = np.concatenate(parts, axis=1).astype(np.float32)
     quality = config.pipeline.jpeg_quality
     return PreparedEpisode(
@@ -169,7 +191,7 @@ def prepare_demo(demo: Demo, config: AnnotateConfig) -> PreparedEpisode:
         source=demo.source,
         timestamps=demo.timestamps,
         state=state,
-        state_names=state_names(joints.shape[1], object_names),
+        state_names=layout.state_names,
         action=demo.actions.astype(np.float32),
         images={cam: [_jpeg(frame, quality) for frame in demo.images[cam]] for cam in chosen},
         segments=tuple((s.start, s.end, s.boundary) for s in result.segments),

@@ -60,6 +60,18 @@ class Inspection:
     notes: tuple[str, ...] = ()
 
 
+@dataclass(frozen=True)
+class EpisodeShape:
+    """What an episode's streams give the shard layout, known from metadata and at most the
+    first message of a stream (no frame decoded): the cameras, the number of arm joints, the
+    action width, and the object observation's column names (None: the input has none)."""
+
+    cameras: tuple[str, ...]
+    joints: int
+    action_dim: int
+    objects: tuple[str, ...] | None = None
+
+
 class Reader(Protocol):
     """A format: `probe` recognises an input cheaply, `episodes` streams its demos."""
 
@@ -75,4 +87,9 @@ class Reader(Protocol):
 
     def inspect(self, path: Path, options: ReadOptions) -> Inspection:
         """Streams, counts, rates and role mapping, without decoding every message."""
+        ...
+
+    def shapes(self, path: Path, options: ReadOptions) -> tuple[EpisodeShape, ...]:
+        """The distinct shapes of the episodes `episodes` would yield, in episode order;
+        raises `BadInputError` where the input cannot tell (reading it names the damage)."""
         ...

@@ -7,7 +7,6 @@ into a one-line `BadInputError` naming the file and, once a demo is being read, 
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TypeVar
@@ -18,16 +17,18 @@ import numpy as np
 from annotate.demo import Demo, Source, SyncReport, episode_id, file_sha256, validate
 from annotate.errors import BadInputError
 from annotate.gripper import GripperSpec, finger_gap, opening
-from annotate.readers.base import Inspection, ReadOptions
-from annotate.readers.hdf5_inspect import inspect_file
+from annotate.readers.base import EpisodeShape, Inspection, ReadOptions
+from annotate.readers.hdf5_inspect import episode_shapes, inspect_file
 from annotate.readers.hdf5_layouts import (
     LIBRARY_ERRORS,
+    OBJECT,
     TIMESTAMPS,
     Field,
     Layout,
     boundary,
     camera_datasets,
     find_field,
+    object_columns,
     open_demo_file,
     read_field,
     select_demos,
@@ -129,28 +130,13 @@ def _check_unit(quat: np.ndarray, source: Source) -> None:
         )
 
 
-OBJECT = "obs/object"
-
-
 def _objects(group: h5py.Group) -> tuple[np.ndarray | None, tuple[str, ...]]:
-    """robomimic's object observation `obs/object` (T, K) and its column names, if present.
-
-    Files written by `sce-sim record --state robot+objects` name the columns (attr `names`,
-    JSON); other robomimic files get `object.<i>`.
-    """
+    """robomimic's object observation `obs/object` (T, K) and its column names, if present."""
     dataset = group.get(OBJECT)
     if not isinstance(dataset, h5py.Dataset):
         return None, ()
-    values = np.asarray(dataset[()])
-    if values.ndim != 2:
-        raise ValueError(f"{OBJECT} must be (T, K), got shape {values.shape}")
-    names_attr = dataset.attrs.get("names")
-    if names_attr is None:
-        return values, tuple(f"object.{i}" for i in range(values.shape[1]))
-    names = json.loads(names_attr)
-    if not isinstance(names, list) or len(names) != values.shape[1]:
-        raise ValueError(f"{OBJECT} attr names does not name its {values.shape[1]} columns")
-    return values, tuple(str(n) for n in names)
+    names = object_columns(dataset)
+    return np.asarray(dataset[()]), names
 
 
 def read_demo(
@@ -251,3 +237,7 @@ class Hdf5Reader:
     def inspect(self, path: Path, options: ReadOptions) -> Inspection:
         """Datasets, roles, frame counts and rates, from shapes and attributes (no pixel reads)."""
         return inspect_file(Path(path), options, self.name)
+
+    def shapes(self, path: Path, options: ReadOptions) -> tuple[EpisodeShape, ...]:
+        """The demos' shapes, from dataset shapes and attributes (no data read)."""
+        return episode_shapes(Path(path), options)

@@ -10,15 +10,18 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
+import numpy as np
 
-from annotate.readers.base import Inspection, ReadOptions, StreamInfo
+from annotate.readers.base import EpisodeShape, Inspection, ReadOptions, StreamInfo
 from annotate.readers.hdf5_layouts import (
+    OBJECT,
     TIMESTAMPS,
     Field,
     Layout,
     boundary,
     camera_datasets,
     find_field,
+    object_columns,
     open_demo_file,
     select_demos,
 )
@@ -176,3 +179,33 @@ def inspect_file(path: Path, options: ReadOptions, fmt: str) -> Inspection:
         missing=tuple(role for role in REQUIRED if role in missing),
         notes=tuple(notes),
     )
+
+
+def _width(group: h5py.Group, field: Field) -> int:
+    """Values per frame of a field, from its dataset's shape (a 1-D dataset holds one)."""
+    if field.columns is not None:
+        return field.columns[1] - field.columns[0]
+    return int(np.prod(group[field.path].shape[1:], dtype=np.int64))
+
+
+def episode_shapes(path: Path, options: ReadOptions) -> tuple[EpisodeShape, ...]:
+    """The distinct shapes of the selected demos, from dataset shapes and attributes."""
+    with open_demo_file(path) as (handle, data, keys, layout), boundary(path, "cannot inspect"):
+        shapes: dict[EpisodeShape, None] = {}
+        for key in select_demos(handle, keys, options.filter_key, path):
+            group = data[key]
+            if not isinstance(group, h5py.Group):
+                raise ValueError(f"data/{key} is not a group")
+            fields = _role_fields(group, layout)
+            joints, action = fields["joints"], fields["action"]
+            if action is None:
+                raise ValueError(f"data/{key} has no actions")
+            objects = group.get(OBJECT)
+            shape = EpisodeShape(
+                cameras=tuple(sorted(camera_datasets(group, layout))),
+                joints=0 if joints is None else _width(group, joints),
+                action_dim=_width(group, action),
+                objects=object_columns(objects) if isinstance(objects, h5py.Dataset) else None,
+            )
+            shapes[shape] = None
+    return tuple(shapes)

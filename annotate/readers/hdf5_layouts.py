@@ -13,6 +13,7 @@ All three keep demos as `data/demo_N` groups; they differ in observation keys an
 
 from __future__ import annotations
 
+import json
 import re
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -29,6 +30,7 @@ LayoutName = Literal["libero", "robomimic", "robosuite-human"]
 Rotation = Literal["axis_angle", "quat_xyzw"]
 
 TIMESTAMPS = "timestamps"
+OBJECT = "obs/object"  # robomimic's object observation (T, K)
 # What h5py and numpy raise on damaged or unexpected content.
 LIBRARY_ERRORS: tuple[type[Exception], ...] = (
     OSError,
@@ -217,3 +219,22 @@ def camera_datasets(group: h5py.Group, layout: Layout) -> dict[str, str]:
         for name in sorted(obs)
         if name.endswith(suffix) and len(name) > len(suffix) and isinstance(obs[name], h5py.Dataset)
     }
+
+
+def object_columns(dataset: h5py.Dataset) -> tuple[str, ...]:
+    """The column names of an `obs/object` dataset; ValueError when it is not (T, K) or its
+    names do not name its columns.
+
+    Files written by `sce-sim record --state robot+objects` name the columns (attr `names`,
+    JSON); other robomimic files get `object.<i>`.
+    """
+    if dataset.ndim != 2:
+        raise ValueError(f"{OBJECT} must be (T, K), got shape {dataset.shape}")
+    columns = int(dataset.shape[1])
+    names_attr = dataset.attrs.get("names")
+    if names_attr is None:
+        return tuple(f"object.{i}" for i in range(columns))
+    names = json.loads(names_attr)
+    if not isinstance(names, list) or len(names) != columns:
+        raise ValueError(f"{OBJECT} attr names does not name its {columns} columns")
+    return tuple(str(n) for n in names)

@@ -19,7 +19,7 @@ import pyarrow.parquet as pq
 from annotate.demo import Demo, Source, SyncReport, episode_id, slugify, validate
 from annotate.errors import BadInputError
 from annotate.gripper import GripperSpec, opening
-from annotate.readers.base import Inspection, ReadOptions, StreamInfo
+from annotate.readers.base import EpisodeShape, Inspection, ReadOptions, StreamInfo
 from annotate.readers.detect import is_lerobot
 from annotate.readers.lerobot_meta import (
     READ_ERRORS,
@@ -350,6 +350,22 @@ class LeRobotReader:
             except READ_ERRORS as err:
                 raise bad(root, f"{feature}: cannot read images ({err})", key) from err
         return images
+
+    def shapes(self, path: Path, options: ReadOptions) -> tuple[EpisodeShape, ...]:
+        """One shape for every episode, from meta/info.json's features and the role mapping."""
+        root = Path(path)
+        meta = load_meta(root)
+        mapping = resolve(meta, load_topic_map(options.topic_map))
+        if mapping.missing() or mapping.action is None:
+            raise bad(root, f"cannot find {', '.join(mapping.missing())} in the features")
+        joints = mapping.joints
+        return (
+            EpisodeShape(
+                cameras=tuple(sorted(camera for camera, _ in mapping.cameras)),
+                joints=0 if joints is None else len(joints.dims),
+                action_dim=len(mapping.action.dims),
+            ),
+        )
 
     def inspect(self, path: Path, options: ReadOptions) -> Inspection:
         """Features as streams (count = total frames, rate = fps), roles, missing roles."""

@@ -37,8 +37,8 @@ from mcap_ros2.decoder import DecoderFactory
 
 from annotate.demo import Demo, Source, file_sha256
 from annotate.errors import BadInputError
-from annotate.readers.base import Inspection, ReadOptions
-from annotate.readers.ros_demo import TopicMessages, build_demo
+from annotate.readers.base import EpisodeShape, Inspection, ReadOptions
+from annotate.readers.ros_demo import TopicMessages, build_demo, episode_shape
 from annotate.readers.ros_messages import Kind, joint_state, stamp_ns
 from annotate.readers.ros_roles import (
     Roles,
@@ -457,6 +457,21 @@ class McapReader:
             source = Source(str(path), self.name, file_sha256(path), path.name)
             demo = build_demo(source, roles, topics, topic_map, options, listing.warnings)
         yield demo
+
+    def shapes(self, path: Path, options: ReadOptions) -> tuple[EpisodeShape, ...]:
+        """The file's shape: its roles and the first joints and action messages, read alone."""
+        topic_map = load_topic_map(options.topic_map)
+        with _boundary(path, options), open(path, "rb") as handle:
+            listing = _listing(handle, path, options.salvage, keep=options.salvage)
+            check_not_empty(str(path), listing.topic_infos(), listing.warnings)
+            decoders = _Decoders(listing)
+            roles = _roles(handle, listing, decoders, topic_map)
+            first: dict[str, Any] = {}
+            for topic in {t for t in (roles.joints, roles.action) if t is not None}:
+                message = next(_messages(handle, listing, {topic}), None)
+                first[topic] = None if message is None else decoders.decode(message)
+            types = {ch.topic: listing.type_of(ch) for ch in listing.channels.values()}
+        return (episode_shape(str(path), roles, first, types, options),)
 
     def inspect(self, path: Path, options: ReadOptions) -> Inspection:
         topic_map = load_topic_map(options.topic_map)

@@ -17,10 +17,11 @@ from typing import Any
 import numpy as np
 
 from annotate.demo import Demo, Source, SyncReport, episode_id, slugify, validate
+from annotate.derive import ACTION_DIM as DERIVED_ACTION_DIM
 from annotate.derive import derive_actions
 from annotate.errors import BadInputError
 from annotate.gripper import GripperSpec, opening
-from annotate.readers.base import ReadOptions
+from annotate.readers.base import EpisodeShape, ReadOptions
 from annotate.readers.ros_messages import (
     Kind,
     MessageError,
@@ -310,3 +311,39 @@ def build_demo(
         sync=dataclasses.replace(clock.report, warnings=(*clock.report.warnings, *notes)),
     )
     return validate(demo)
+
+
+def episode_shape(
+    path: str,
+    roles: Roles,
+    first: Mapping[str, Any],
+    types: Mapping[str, str],
+    options: ReadOptions,
+) -> EpisodeShape:
+    """The shape of the demo `build_demo` makes with these roles, from the first message of
+    the joints and action topics (`first`: topic -> decoded message, None when it has none;
+    `types`: topic -> message type); raises `BadInputError` where `build_demo` would."""
+    if roles.missing(options.derive_actions):
+        raise BadInputError(path, missing_reason(roles))
+
+    def width(topic: str, count: Callable[[Any, str], int]) -> int:
+        """count(first message, its type), failing as `build_demo` would."""
+        if first.get(topic) is None:
+            raise BadInputError(path, "no messages (zero-length demo)", topic=topic)
+        try:
+            return count(first[topic], types.get(topic, ""))
+        except CONVERSION_ERRORS as err:
+            raise BadInputError(path, f"message 0: {err}", topic=topic) from err
+
+    def arm_joints(value: Any, msgtype: str) -> int:
+        if message_kind(msgtype) is not Kind.JOINT_STATE:
+            return int(to_vector(value, msgtype).size)
+        names = roles.joint_names or [n for n in joint_state(value)[0] if not is_finger(n)]
+        return len(names)
+
+    joints = 0 if roles.joints is None else width(roles.joints, arm_joints)
+    action = DERIVED_ACTION_DIM  # --derive-actions (checked above)
+    if roles.action is not None:
+        field = roles.action_field
+        action = width(roles.action, lambda value, kind: int(to_vector(value, kind, field).size))
+    return EpisodeShape(cameras=tuple(sorted(roles.cameras)), joints=joints, action_dim=action)

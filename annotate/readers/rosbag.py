@@ -35,8 +35,8 @@ except ImportError:
 
 from annotate.demo import Demo, Source, file_sha256
 from annotate.errors import BadInputError
-from annotate.readers.base import Inspection, ReadOptions
-from annotate.readers.ros_demo import TopicMessages, build_demo
+from annotate.readers.base import EpisodeShape, Inspection, ReadOptions
+from annotate.readers.ros_demo import TopicMessages, build_demo, episode_shape
 from annotate.readers.ros_messages import Kind, canonical_type, joint_state, stamp_ns
 from annotate.readers.ros_roles import (
     TopicInfo,
@@ -426,6 +426,21 @@ class RosbagReader:
             t: TopicMessages(t, types.get(t, ""), np.array(stamps[t], dtype=np.int64), decoded[t])
             for t in wanted
         }
+
+    def shapes(self, path: Path, options: ReadOptions) -> tuple[EpisodeShape, ...]:
+        """The bag's shape: its roles and the first joints and action messages, read alone."""
+        topic_map = load_topic_map(options.topic_map)
+        bag = bag_path(path)
+        info = self._checked(bag)
+        typestore = typestore_for(bag, options.typestore)
+        with _boundary(bag, self.name), _any_reader(bag, info, typestore) as decoder:
+            infos = self._infos(bag, info, decoder)
+            check_not_empty(str(bag), infos)
+            roles = assign_roles(infos, topic_map, decoder.joint_names(infos))
+            wanted = {t for t in (roles.joints, roles.action) if t is not None}
+            first = {topic: decoder.first(topic) for topic in wanted}
+            types = {c.topic: canonical_type(c.msgtype) for c in decoder.connections(wanted)}
+        return (episode_shape(str(bag), roles, first, types, options),)
 
     def inspect(self, path: Path, options: ReadOptions) -> Inspection:
         topic_map = load_topic_map(options.topic_map)

@@ -831,7 +831,8 @@ def test_a_folder_mixing_layouts_fails_early_skips_or_shares_the_eef_layout(
     (line,) = failed.stderr.strip().splitlines()
     assert str(mcap) in line and "--state eef" in line and "--skip-bad" in line
     # Checked from the inputs' streams before any work: the run never started.
-    assert "cameras [agentview, eye_in_hand], joints" in line and "cameras [none]" in line
+    assert "(cameras [agentview, eye_in_hand], 7 joints, action width 7) differs" in line
+    assert "(cameras [none], no joints, action width 7)" in line
     assert not out.exists()
     skipped = invoke(demos, "--out", out, "--skip-bad", "--quiet")
     assert summary_value(skipped, "episodes") == "1"
