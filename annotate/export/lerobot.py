@@ -61,9 +61,8 @@ def folder_bytes(root: Path) -> int:
     return sum(p.stat().st_size for p in root.rglob("*") if p.is_file())
 
 
-def infer_fps(shards: Path, entries: list[EpisodeEntry]) -> int:
+def infer_fps(shards: Path, first: EpisodeRows) -> int:
     """The shards' frame rate: the median timestamp step of the first episode, rounded."""
-    first = read_episode(shards / entries[0].file, entries[0].row_start, images=False)
     steps = np.diff(first.timestamps)
     if steps.size == 0 or not np.median(steps) > 0:
         raise ExportError(f"{shards}: cannot tell the frame rate from a one-frame episode; "
@@ -107,55 +106,63 @@ def export_lerobot(shards: Path, out: Path, config: ExportConfig | None = None, 
         raise ExportError(f"{shards / MANIFEST}: damaged episode list ({err})") from err
     if manifest.layout is None or not entries:
         raise ExportError(f"{shards}: the shards hold no episodes")
-    try:
-        base = load_skillbase(shards / "skillbase.json")
-    except SkillBaseError as err:
-        raise ExportError(str(err)) from err
-    names = subtask_names(base, shards / "skillbase.json")
-    fps = config.fps or infer_fps(shards, entries)
-    staging = out.parent / f".{out.name}.incomplete"
-    if staging.exists():
-        shutil.rmtree(staging)  # a killed export's leftover: nothing in it is reused
-    staging.mkdir(parents=True)
-    writer = DatasetWriter(staging, manifest.layout, fps, config)
-    retime = 0.0
-    try:
-        bar = tqdm(total=sum(e.frames for e in entries), unit="frame", desc="export",
-                   disable=not progress)
-        with bar, ThreadPoolExecutor(max_workers=1) as reader:
-            # The next episode is read and its JPEG decoded while this one is encoded (both
-            # release the GIL): the export then runs at about the encoder's own speed.
-            def load(entry: EpisodeEntry) -> tuple[EpisodeRows, dict[str, np.ndarray]]:
-                episode = _read(shards, entry)
-                return episode, _decode(episode, shards / entry.file)
+    # The first episode is read and decoded while the rest is set up, each next one while
+    # this one is encoded (both release the GIL): the export then runs at about the encoder's
+    # own speed.
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="export-read") as reader:
+        def load(entry: EpisodeEntry) -> tuple[EpisodeRows, dict[str, np.ndarray]]:
+            episode = _read(shards, entry)
+            return episode, _decode(episode, shards / entry.file)
 
-            ahead: Future[tuple[EpisodeRows, dict[str, np.ndarray]]] = reader.submit(
-                load, entries[0])
-            for number, entry in enumerate(entries):
-                episode, images = ahead.result()
-                if number + 1 < len(entries):
-                    ahead = reader.submit(load, entries[number + 1])
-                times = episode.timestamps - episode.timestamps[0]
-                retime = max(retime, float(np.abs(times - np.arange(len(times)) / fps).max()))
-                writer.add(episode, images, names)
-                bar.update(entry.frames)
-        writer.finish(names, config.robot_type)
-        shutil.copyfile(shards / "skillbase.json", staging / SKILLBASE_PATH)
-        write_json(staging / PROVENANCE_PATH, {
-            "tool": "sce-annotate export", "tool_version": TOOL_VERSION,
-            "shards": str(shards.resolve()),
-            "shards_skillbase": manifest.skillbase,
-            "skillbase_version": base.version,
-            "subtasks": "skill id = subtask_index (meta/subtasks.parquet, meta/skillbase.json)",
-            "config": config.to_json(),
-            "max_retime_s": retime,
-        })
-        fsync_tree(staging)
-        staging.rename(out)
-    except BaseException:
-        writer.close()
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
+        ahead: Future[tuple[EpisodeRows, dict[str, np.ndarray]]] = reader.submit(
+            load, entries[0])
+        try:
+            base = load_skillbase(shards / "skillbase.json")
+        except SkillBaseError as err:
+            raise ExportError(str(err)) from err
+        names = subtask_names(base, shards / "skillbase.json")
+        staging = out.parent / f".{out.name}.incomplete"
+        if staging.exists():
+            shutil.rmtree(staging)  # a killed export's leftover: nothing in it is reused
+        staging.mkdir(parents=True)
+        writer: DatasetWriter | None = None
+        retime = 0.0
+        try:
+            bar = tqdm(total=sum(e.frames for e in entries), unit="frame", desc="export",
+                       disable=not progress)
+            with bar:
+                for number, entry in enumerate(entries):
+                    episode, images = ahead.result()
+                    if number + 1 < len(entries):
+                        ahead = reader.submit(load, entries[number + 1])
+                    if writer is None:  # the frame rate from the first episode, once read
+                        fps = config.fps or infer_fps(shards, episode)
+                        writer = DatasetWriter(staging, manifest.layout, fps, config)
+                    times = episode.timestamps - episode.timestamps[0]
+                    retime = max(retime,
+                                 float(np.abs(times - np.arange(len(times)) / fps).max()))
+                    writer.add(episode, images, names)
+                    bar.update(entry.frames)
+            assert writer is not None  # there is at least one entry
+            writer.finish(names, config.robot_type)
+            shutil.copyfile(shards / "skillbase.json", staging / SKILLBASE_PATH)
+            write_json(staging / PROVENANCE_PATH, {
+                "tool": "sce-annotate export", "tool_version": TOOL_VERSION,
+                "shards": str(shards.resolve()),
+                "shards_skillbase": manifest.skillbase,
+                "skillbase_version": base.version,
+                "subtasks": "skill id = subtask_index (meta/subtasks.parquet, "
+                            "meta/skillbase.json)",
+                "config": config.to_json(),
+                "max_retime_s": retime,
+            })
+            fsync_tree(staging)
+            staging.rename(out)
+        except BaseException:
+            if writer is not None:
+                writer.close()
+            shutil.rmtree(staging, ignore_errors=True)
+            raise
     return ExportReport(
         out=out, episodes=len(entries), frames=writer.frames,
         cameras=manifest.layout.cameras, fps=fps, skills=len(names),

@@ -9,9 +9,10 @@ LeRobot aggregates them).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
@@ -23,18 +24,42 @@ Stats = dict[str, np.ndarray]
 
 def vector_stats(values: np.ndarray) -> Stats:
     """Stats of float (T, D) or integer (T,) values, each of shape (D,) or (1,)."""
-    array = np.asarray(values, dtype=np.float64)
-    array = array.reshape(array.shape[0], -1)
-    stats = {
-        "min": array.min(axis=0),
-        "max": array.max(axis=0),
-        "mean": array.mean(axis=0),
-        "std": array.std(axis=0),
-        "count": np.array([array.shape[0]]),
+    return columns_stats({"values": values})["values"]
+
+
+def columns_stats(columns: Mapping[str, np.ndarray]) -> dict[str, Stats]:
+    """`vector_stats` of each of an episode's columns, in their order.
+
+    The quantiles of all columns come from one np.quantile call on the columns side by side:
+    on episode-sized arrays numpy's per-call overhead, not the arithmetic, is what costs (an
+    episode of the default demo: 1.0 ms of CPU in nine calls, 0.4 ms in one), and each
+    column's quantiles are still computed from its own values alone, so they are the same
+    numbers.
+    """
+    arrays = {}
+    for name, values in columns.items():
+        array = np.asarray(values, dtype=np.float64)
+        arrays[name] = array.reshape(array.shape[0], -1)
+    out: dict[str, Stats] = {
+        name: {
+            "min": array.min(axis=0),
+            "max": array.max(axis=0),
+            "mean": array.mean(axis=0),
+            "std": array.std(axis=0),
+            "count": np.array([array.shape[0]]),
+        }
+        for name, array in arrays.items()
     }
-    for key, q in zip(QUANTILE_KEYS, np.quantile(array, QUANTILES, axis=0), strict=True):
-        stats[key] = q
-    return stats
+    if not arrays:
+        return out
+    quantiles = np.quantile(np.concatenate(list(arrays.values()), axis=1), QUANTILES, axis=0)
+    start = 0
+    for name, array in arrays.items():
+        end = start + array.shape[1]
+        for key, q in zip(QUANTILE_KEYS, quantiles[:, start:end], strict=True):
+            out[name][key] = q
+        start = end
+    return out
 
 
 def image_stats(frames: np.ndarray) -> Stats:
@@ -46,7 +71,7 @@ def image_stats(frames: np.ndarray) -> Stats:
     step = max(1, -(-frames.shape[0] // IMAGE_SAMPLES))
     sample = frames[::step]
     levels = np.arange(256, dtype=np.float64)
-    counts = np.stack([np.bincount(sample[..., c].ravel(), minlength=256) for c in range(3)])
+    counts = _histograms(sample)
     n = counts.sum(axis=1)
     mean = counts @ levels / n
     std = np.sqrt(np.maximum(counts @ levels**2 / n - mean**2, 0.0))
@@ -62,6 +87,20 @@ def image_stats(frames: np.ndarray) -> Stats:
         "std": shaped(std),
         "count": np.array([frames.shape[0]]),
     }
+
+
+def _histograms(frames: np.ndarray) -> np.ndarray:
+    """Pixel counts (3, 256) per channel of uint8 (N, H, W, 3) frames.
+
+    OpenCV counts four times faster than np.bincount (which first widens every pixel to
+    int64) but hands the counts back in float32, exact only below 2**24 pixels per frame set.
+    """
+    pixels = frames.shape[0] * frames.shape[1] * frames.shape[2]
+    if pixels >= 2**24:
+        return np.stack([np.bincount(frames[..., c].ravel(), minlength=256) for c in range(3)])
+    image = np.ascontiguousarray(frames).reshape(-1, frames.shape[2], 3)  # frames stacked
+    return np.stack([cv2.calcHist([image], [c], None, [256], [0, 256]).ravel() for c in range(3)]
+                    ).astype(np.int64)
 
 
 @dataclass

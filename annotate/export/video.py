@@ -4,12 +4,20 @@ Episodes are appended one after another to the same stream, as LeRobot v3.0 stor
 k of the file has presentation time k / fps, so an episode that starts at file frame s spans
 [s / fps, (s + length) / fps) seconds (`from_timestamp`, `to_timestamp` in meta/episodes).
 B-frames are off, so decode order is presentation order and the first frame's time is 0.
+
+The encoder takes frames in its own pixel format (yuv420p); RGB frames are converted first,
+inside `encode` (`write`), or on another thread a few frames ahead of the encoder
+(`convert_on`, then `write_converted`): on 64 px frames the conversion is about a fifth of
+`write`'s time, and it releases the GIL. Both convert with the call `encode` makes, so the
+bytes are the same either way.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Iterable
+from concurrent.futures import Executor, Future
 from fractions import Fraction
 from pathlib import Path
 from types import TracebackType
@@ -20,6 +28,8 @@ import numpy as np
 
 from annotate.export.config import ExportConfig
 from annotate.export.errors import ExportError
+
+CONVERT_CHUNK = 8  # frames per conversion handed to the executor: the encoder waits for 8 at most
 
 
 def codec_options(config: ExportConfig, height: int, width: int) -> dict[str, str]:
@@ -83,20 +93,53 @@ class VideoEncoder:
             raise ExportError(f"{path}: cannot start the {config.encoder} encoder ({err})") from err
         stream.width, stream.height, stream.pix_fmt = width, height, config.pix_fmt
         stream.time_base = Fraction(1, fps)
+        try:
+            # Opened now, not at the first frame, so that its thread count (which the
+            # conversion uses, as `encode` does) is settled before frames are converted.
+            stream.codec_context.open()
+        except av.FFmpegError as err:
+            self._container.close()
+            raise ExportError(f"{path}: cannot open the {config.encoder} encoder ({err})") from err
         self._stream = stream
+        self._threads = stream.codec_context.thread_count
+        self._format = stream.codec_context.format
 
     def write(self, frames: np.ndarray) -> None:
-        """Append frames uint8 (N, H, W, 3) RGB."""
+        """Append frames uint8 (N, H, W, 3) RGB, converted inside `encode`."""
+        self._check(frames)
+        self.write_converted(self._frame(image) for image in frames)
+
+    def convert_on(self, executor: Executor, frames: np.ndarray
+                   ) -> list[Future[list[av.VideoFrame]]]:
+        """Convert RGB frames uint8 (N, H, W, 3) for `write_converted` on `executor`, in chunks
+        of CONVERT_CHUNK frames, so that the encoder can start on the first chunk."""
+        self._check(frames)
+        return [executor.submit(self.converted, frames[start:start + CONVERT_CHUNK])
+                for start in range(0, len(frames), CONVERT_CHUNK)]
+
+    def converted(self, frames: np.ndarray) -> list[av.VideoFrame]:
+        """RGB frames in the encoder's pixel format, converted by the call `encode` makes
+        (PyAV's reformatter with the codec's size, format and thread count); thread-safe."""
+        return [self._frame(image).reformat(self.width, self.height, self._format,
+                                            threads=self._threads) for image in frames]
+
+    def write_converted(self, frames: Iterable[av.VideoFrame]) -> None:
+        """Append frames, in the encoder's pixel format (`converted`) or RGB."""
+        for frame in frames:
+            frame.pts = self.frames
+            self._container.mux(self._stream.encode(frame))
+            self.frames += 1
+
+    def _check(self, frames: np.ndarray) -> None:
         if frames.shape[1:] != (self.height, self.width, 3):
             raise ExportError(
                 f"{self.path}: frames of {frames.shape[2]}x{frames.shape[1]} in a "
                 f"{self.width}x{self.height} video (a camera changes size between episodes)"
             )
-        for image in frames:
-            frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="rgb24")
-            frame.pts = self.frames
-            self._container.mux(self._stream.encode(frame))
-            self.frames += 1
+
+    @staticmethod
+    def _frame(image: np.ndarray) -> av.VideoFrame:
+        return av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="rgb24")
 
     def close(self) -> None:
         """Flush the encoder and finish the file."""

@@ -206,3 +206,21 @@ def test_one_command_annotates_and_exports(shards: Shards, tmp_path: Path) -> No
     assert len(again) == len(shards.episodes)
     for actions, episode in zip(again, shards.episodes, strict=True):
         np.testing.assert_array_equal(actions, episode.action)
+
+
+@pytest.mark.parametrize("where", ["rows", "encoder"])
+def test_an_error_on_a_writer_thread_fails_the_export_cleanly(
+    shards: Shards, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, where: str
+) -> None:
+    """Rows and encoding run on the writer's own threads: their errors reach the caller, and
+    the staging folder goes as after any other error."""
+    def fail(*args: object, **kwargs: object) -> None:
+        raise ExportError(f"{where} failed (simulated)")
+
+    if where == "rows":
+        monkeypatch.setattr(writer_module.DatasetWriter, "_write_rows", fail)
+    else:
+        monkeypatch.setattr(writer_module.VideoEncoder, "write_converted", fail)
+    with pytest.raises(ExportError, match="simulated"):
+        export_lerobot(shards.root, tmp_path / "lerobot", progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []

@@ -1,0 +1,45 @@
+"""The encoder's two ways in give the same file: RGB frames converted inside `encode` (`write`,
+what the benchmark's floor times) and converted on another thread first (`convert_on`, then
+`write_converted`, what the export does)."""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from annotate.export import ExportConfig
+from annotate.export.video import VideoEncoder
+
+
+def moving(frames: int, height: int, width: int) -> np.ndarray:
+    """A smooth pattern that moves: what a codec meets in camera images."""
+    y, x = np.mgrid[0:height, 0:width]
+    t = np.arange(frames)[:, None, None]
+    base = 127 + 100 * np.sin((x + 2 * t) / 7.0) * np.cos((y - t) / 9.0)
+    return np.stack([base, base[:, ::-1] * 0.8, 255 - base], axis=-1).clip(0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize(("config", "height", "width"), [
+    (ExportConfig(), 64, 64),  # one encoder thread (frames up to SMALL_FRAME)
+    (ExportConfig(), 144, 160),  # FFmpeg's thread count, which the conversion then uses too
+    (ExportConfig(pix_fmt="yuv444p"), 64, 64),
+    (ExportConfig(vcodec="av1"), 64, 64),
+], ids=["h264", "h264-threads", "yuv444p", "av1"])
+def test_converting_ahead_writes_the_same_bytes(tmp_path: Path, config: ExportConfig,
+                                                height: int, width: int) -> None:
+    episodes = [moving(n, height, width) for n in (13, 20)]  # not multiples of the chunk
+    with VideoEncoder(tmp_path / "inside.mp4", fps=20, height=height, width=width,
+                      config=config) as encoder:
+        for frames in episodes:
+            encoder.write(frames)
+    with ThreadPoolExecutor(max_workers=1) as pool, VideoEncoder(
+        tmp_path / "ahead.mp4", fps=20, height=height, width=width, config=config
+    ) as encoder:
+        for frames in episodes:
+            for chunk in encoder.convert_on(pool, frames):
+                encoder.write_converted(chunk.result())
+        assert encoder.frames == 33
+    assert (tmp_path / "ahead.mp4").read_bytes() == (tmp_path / "inside.mp4").read_bytes()
