@@ -7,7 +7,6 @@ and `skills` look at recordings and skill bases; `export` writes shards as a LeR
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import asdict
 from pathlib import Path
 from typing import Annotated
@@ -23,6 +22,7 @@ from annotate.readers import get_reader
 from annotate.readers.base import Inspection, Reader, ReadOptions
 from annotate.readers.detect import FORMATS, detect, iter_inputs
 from annotate.topic_map import load_topic_map
+from contract import atomic
 from skillbase import SkillBaseError
 
 
@@ -211,10 +211,8 @@ def check_command(
     for item in skipped:
         typer.echo(f"skipped: {item.reason}")
     if report is not None:
-        tmp = report.with_name(f".{report.name}.tmp-{os.getpid()}")
         payload = {"episodes": episodes, "skipped": [asdict(s) for s in skipped]}
-        tmp.write_text(json.dumps(payload, indent=1) + "\n", encoding="utf-8")
-        os.replace(tmp, report)
+        atomic.write_text(report, json.dumps(payload, indent=1) + "\n")
 
 
 def format_summary(summary: RunSummary) -> str:

@@ -26,7 +26,7 @@ from annotate.errors import AnnotateError
 from annotate.prepare import episode_layout
 from annotate.readers import get_reader
 from annotate.readers.detect import detect
-from annotate.shards import Layout
+from contract.layout import Layout
 
 __all__ = ["Misfit", "describe", "misfits"]
 

@@ -29,13 +29,27 @@ from annotate.errors import AnnotateError
 from annotate.executor import ordered_map
 from annotate.grounding import KnownSkill, get_grounder, ground_all
 from annotate.layout_check import misfits
-from annotate.manifest import MANIFEST, Manifest, load_manifest, save_manifest
 from annotate.merging import merge_same_skill
 from annotate.prepare import PreparedEpisode, prepare_input
 from annotate.preview import write_preview
 from annotate.readers.detect import iter_inputs
 from annotate.rollback import close_failed_run, interrupted_message, remove_if_untouched
-from annotate.shards import DATA_DIR, EpisodeRows, Layout, part_path, schema, write_part
+from contract import ContractError
+from contract.layout import Layout
+from contract.manifest import (
+    MANIFEST,
+    SKILLBASE_COPY,
+    EpisodeRecord,
+    Manifest,
+    PartRecord,
+    RunRecord,
+    SkillBaseRecord,
+    SourceRecord,
+    load_or_new,
+    save_manifest,
+)
+from contract.schema import DATA_DIR, part_path, schema
+from contract.writer import EpisodeRows, write_part
 from skillbase import (
     LockTimeoutError,
     SkillBase,
@@ -46,8 +60,6 @@ from skillbase import (
     save,
     utc_now,
 )
-
-SKILLBASE_COPY = "skillbase.json"
 
 
 @dataclass
@@ -95,18 +107,18 @@ def _flat(data: Any, prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def _check_resume_settings(run: dict[str, Any], config: AnnotateConfig) -> None:
+def _check_resume_settings(run: RunRecord, config: AnnotateConfig) -> None:
     """A resumed run must write what the interrupted one would have: same output settings."""
-    before = _flat(AnnotateConfig.output_part(run.get("config") or {}))
+    before = _flat(AnnotateConfig.output_part(run.config))
     now = _flat(config.output_settings())
     changed = sorted(k for k in before.keys() | now.keys() if before.get(k) != now.get(k))
     if changed:
         key = changed[0]
         more = f" (and {len(changed) - 1} more)" if len(changed) > 1 else ""
         raise AnnotateError(
-            f"--resume needs the settings of run {run['run']}: {key} was {before.get(key)!r}, "
+            f"--resume needs the settings of run {run.run}: {key} was {before.get(key)!r}, "
             f"now {now.get(key)!r}{more}; to use the new settings, rerun with --abandon "
-            f"instead of --resume (it keeps what run {run['run']} committed)"
+            f"instead of --resume (it keeps what run {run.run} committed)"
         )
 
 
@@ -148,12 +160,12 @@ class _Run:
         self.run_id, self.session, self.summary = run_id, session, summary
         self.grounder = get_grounder(config.grounding.grounder, config.grounding)
         self.pending: dict[str, list[EpisodeRows]] = {}
-        self.entries: list[dict[str, Any]] = []
+        self.entries: list[EpisodeRecord] = []
         # Skills this run added in skill base versions the manifest never recorded (a kill
         # between the skill base commit and the manifest): the episodes that added them are
         # redone, and until they are the grounder must not see them, or a resumed run would
         # ask a model other questions than the uninterrupted run (other answers, cache misses).
-        committed = int(manifest.skillbase.get("version", 0))
+        committed = manifest.skillbase.version if manifest.skillbase else 0
         self.hidden = {
             skill_id for entry in session.base.history
             if entry.run == run_id and entry.version > committed for skill_id in entry.added
@@ -241,28 +253,30 @@ class _Run:
         )
         self.pending.setdefault(episode.task, []).append(rows)
         self.entries.append(
-            {
-                "episode_id": episode.episode_id,
-                "episode_index": index,
-                "task": episode.task,
-                "task_index": task_index,
-                "instruction": episode.instruction,
-                "frames": episode.length,
-                "segments": len(segments),
-                "phase1_segments": phase1,
-                "skills": [skill_id for skill_id, _ in skills],
-                "gripper_source": episode.gripper_source,
-                "action": episode.action_source,
-                "source": {
-                    "path": episode.source.path,
-                    "format": episode.source.format,
-                    "sha256": episode.source.sha256,
-                    "key": episode.source.key,
-                },
-                "dropped_frames": dict(episode.sync.dropped),
-                "sync_warnings": list(episode.sync.warnings),
-                "run": self.run_id,
-            }
+            EpisodeRecord(
+                episode_id=episode.episode_id,
+                episode_index=index,
+                task=episode.task,
+                task_index=task_index,
+                instruction=episode.instruction,
+                frames=episode.length,
+                file="",  # where the rows are is known when the part is written (`flush`)
+                rows=(0, 0),
+                segments=len(segments),
+                phase1_segments=phase1,
+                skills=tuple(skill_id for skill_id, _ in skills),
+                gripper_source=episode.gripper_source,
+                action=episode.action_source,
+                source=SourceRecord(
+                    path=episode.source.path,
+                    format=episode.source.format,
+                    sha256=episode.source.sha256,
+                    key=episode.source.key,
+                ),
+                dropped_frames=dict(episode.sync.dropped),
+                sync_warnings=tuple(episode.sync.warnings),
+                run=self.run_id,
+            )
         )
         self.summary.episodes += 1
         self.summary.frames += episode.length
@@ -286,11 +300,11 @@ class _Run:
         # When the base is the copy, commit() has written it (unless there was nothing yet).
         if self.session.path.resolve() != copy.resolve() or not copy.exists():
             save(base, copy)
-        self.manifest.skillbase = {
-            "version": base.version,
-            "sha256": hashlib.sha256(dumps(base).encode()).hexdigest(),
-            "skills": len(base.skills),
-        }
+        self.manifest.skillbase = SkillBaseRecord(
+            version=base.version,
+            sha256=hashlib.sha256(dumps(base).encode()).hexdigest(),
+            skills=len(base.skills),
+        )
 
     def flush(self) -> None:
         """Write the open parts, commit the skill base, then the manifest (the commit point)."""
@@ -307,20 +321,18 @@ class _Run:
                 where[rows.episode_id] = (relative, offset)
                 offset += int(rows.timestamps.shape[0])
             count = write_part(path, self.pending[task], target)
-            self.manifest.parts[relative] = {
-                "rows": count,
-                "episodes": len(self.pending[task]),
-                "sha256": _sha256(path),
-                "run": self.run_id,
-            }
+            self.manifest.parts[relative] = PartRecord(
+                rows=count, episodes=len(self.pending[task]), sha256=_sha256(path), run=self.run_id
+            )
+        placed = []
         for entry in self.entries:
-            file, start = where[entry["episode_id"]]
-            entry["file"], entry["rows"] = file, [start, start + entry["frames"]]
+            file, start = where[entry.episode_id]
+            placed.append(
+                dataclasses.replace(entry, file=file, rows=(start, start + entry.frames))
+            )
         self.write_copy(self.session.commit())
-        self.manifest.episodes.extend(self.entries)
-        self.manifest.runs[-1]["episodes_added"] = (
-            self.manifest.runs[-1].get("episodes_added", 0) + len(self.entries)
-        )
+        self.manifest.episodes.extend(placed)
+        self.manifest.runs[-1].episodes_added += len(placed)
         save_manifest(self.manifest, self.out)
         self.pending, self.entries = {}, []
 
@@ -388,10 +400,13 @@ def _annotate(
     on_skip: Callable[[str], None] | None,
 ) -> RunSummary:
     started = time.perf_counter()
-    manifest = load_manifest(out)
+    try:
+        manifest = load_or_new(out)
+    except ContractError as err:
+        raise AnnotateError(str(err)) from err
     interrupted = manifest.interrupted_run()
     if interrupted and mode.abandon:
-        interrupted["finished"], interrupted["abandoned"] = _now(), True
+        interrupted.finished, interrupted.abandoned = _now(), True
         save_manifest(manifest, out)
         interrupted = None
     elif interrupted and not mode.resume:
@@ -407,21 +422,21 @@ def _annotate(
     base_path = skill_base or out / SKILLBASE_COPY
     if interrupted:
         _check_resume_settings(interrupted, config)
-        run_id = str(interrupted["run"])
+        run_id = interrupted.run
     else:
         run_id = _run_id(len(manifest.runs), inputs, config)
         manifest.runs.append(
-            {
-                "run": run_id,
-                "inputs": str(inputs),
-                "config": config.to_json(),
+            RunRecord(
+                run=run_id,
+                inputs=str(inputs),
+                config=config.to_json(),
                 # Relative when it is the folder's own copy: the manifest does not depend on
                 # where the folder lives.
-                "skillbase_path": SKILLBASE_COPY if skill_base is None else str(base_path),
-                "started": _now(),
-                "finished": None,
-                "episodes_added": 0,
-            }
+                skillbase_path=SKILLBASE_COPY if skill_base is None else str(base_path),
+                started=_now(),
+                finished=None,
+                episodes_added=0,
+            )
         )
         save_manifest(manifest, out)
     summary = RunSummary(run=run_id)
@@ -495,9 +510,9 @@ def _work(
             run.flush()
         finally:
             bar.close()
-        manifest.runs[-1]["finished"] = _now()
-        manifest.runs[-1]["skipped"] = summary.skipped
-        manifest.runs[-1]["skillbase_version"] = session.base.version
+        manifest.runs[-1].finished = _now()
+        manifest.runs[-1].skipped = summary.skipped
+        manifest.runs[-1].skillbase_version = session.base.version
         # Also when nothing was committed: a shared base may have grown since the last copy.
         run.write_copy(session.base)
         save_manifest(manifest, out)

@@ -20,14 +20,14 @@ from annotate.grounding.base import GripperEvent
 from annotate.readers import detect, get_reader
 from annotate.readers.base import EpisodeShape
 from annotate.segment import SegmentResult, segment
-from annotate.shards import Layout, state_names
+from contract.layout import Layout, state_names
 
 
 @dataclass(frozen=True)
 class PreparedEpisode:
     """One episode after Phase 1, ready for grounding and writing.
 
-    state float32 (T, 8 + J [+ K]) laid out as `shards.state_names(J[, object names])`;
+    state float32 (T, 8 + J [+ K]) laid out as `contract.layout.state_names(J[, object names])`;
     action float32 (T, A);
     images camera -> T JPEG byte strings; segments (start, end exclusive, boundary);
     views: what the grounder sees per segment; speed (T,) m/s and gripper (T,) for previews;

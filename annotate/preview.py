@@ -7,7 +7,6 @@ each boundary marked by its rule (solid = gripper, dashed = motion).
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -20,6 +19,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from annotate.prepare import PreparedEpisode
+from contract import atomic
 
 MAX_KEY_FRAMES = 8
 
@@ -67,8 +67,9 @@ def write_preview(
     signals.legend(loc="upper right", fontsize=7)
     fig.tight_layout()
     path = folder / f"{episode.task}_{episode.episode_id}.png"
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}.png")
-    fig.savefig(tmp, dpi=80)
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        with atomic.atomic_path(path, suffix=".png") as tmp:  # savefig picks the format by it
+            fig.savefig(tmp, dpi=80)
+    finally:
+        plt.close(fig)
     return path

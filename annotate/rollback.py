@@ -17,15 +17,16 @@ from __future__ import annotations
 
 import shutil
 from pathlib import Path
-from typing import Any
 
-from annotate.manifest import MANIFEST, load_manifest, save_manifest
-from annotate.shards import DATA_DIR
+from annotate.errors import AnnotateError
+from contract import ContractError
+from contract.manifest import MANIFEST, SKILLBASE_COPY, RunRecord, load_or_new, save_manifest
+from contract.schema import DATA_DIR
 from skillbase import utc_now
 
 # Files a run creates in a new folder before it commits anything: the lock files of the
 # manifest and of the folder's skill base copy (flock locks; released when the run ends).
-_OWN_FILES = (MANIFEST, f"{MANIFEST}.lock", "skillbase.json.lock")
+_OWN_FILES = (MANIFEST, f"{MANIFEST}.lock", f"{SKILLBASE_COPY}.lock")
 
 
 def close_failed_run(
@@ -33,19 +34,22 @@ def close_failed_run(
 ) -> None:
     """Close run `run_id` of `out` after an error (see module docstring); the manifest lock
     must be held. created: the run made the folder `out` (then it may remove it)."""
-    manifest = load_manifest(out)
-    if not manifest.runs or manifest.runs[-1].get("run") != run_id:
+    try:
+        manifest = load_or_new(out)
+    except ContractError as err:
+        raise AnnotateError(str(err)) from err
+    if not manifest.runs or manifest.runs[-1].run != run_id:
         return  # the run failed before its entry was written
     run = manifest.runs[-1]
-    if int(run.get("episodes_added", 0)) == 0:
+    if run.episodes_added == 0:
         manifest.runs.pop()
         if not manifest.runs and created:
             remove_if_untouched(out)
             return
     else:
-        run["finished"] = utc_now()
-        run["failed"] = reason
-        run["skipped"] = skipped
+        run.finished = utc_now()
+        run.failed = reason
+        run.skipped = skipped
     if manifest.runs or (out / MANIFEST).exists():
         save_manifest(manifest, out)
 
@@ -61,11 +65,11 @@ def remove_if_untouched(out: Path) -> None:
         shutil.rmtree(out, ignore_errors=True)
 
 
-def interrupted_message(out: Path, run: dict[str, Any]) -> str:
+def interrupted_message(out: Path, run: RunRecord) -> str:
     """The error for a folder whose last run was killed before it could close itself."""
     return (
-        f"{out}: run {run['run']} (started {run.get('started')}) was interrupted before it "
+        f"{out}: run {run.run} (started {run.started}) was interrupted before it "
         f"finished; rerun with --resume to finish it with its settings, or with --abandon to "
-        f"close it (keeping the {int(run.get('episodes_added', 0))} episodes it committed) "
+        f"close it (keeping the {run.episodes_added} episodes it committed) "
         f"and start a new run with these settings"
     )

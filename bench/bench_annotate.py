@@ -35,7 +35,9 @@ from annotate.pipeline import annotate
 from annotate.prepare import _jpeg
 from annotate.readers import get_reader
 from annotate.readers.detect import detect, iter_inputs
-from annotate.shards import EpisodeRows, Layout, part_path, schema, state_names, write_part
+from contract.layout import Layout, state_names
+from contract.schema import part_path, schema
+from contract.writer import EpisodeRows, write_part
 from sim.recording import RecordConfig, record_demos
 
 TASKS = ("lift", "stack")

@@ -28,9 +28,8 @@ from spread import QUICK_HELP
 
 from annotate.export import ExportConfig, export_lerobot
 from annotate.export.video import VideoEncoder
-from annotate.manifest import load_manifest
 from annotate.readers.video import decode_images
-from annotate.shards import read_episode
+from contract.reader import open_shards
 
 BIN = Path(sys.executable).parent
 
@@ -48,8 +47,8 @@ def make_shards(work: Path, tasks: str, demos: int) -> Path:
 def decoded_frames(shards: Path) -> dict[str, list[np.ndarray]]:
     """camera -> each episode's frames uint8 (T, H, W, 3), decoded from the shards' JPEG."""
     out: dict[str, list[np.ndarray]] = {}
-    for entry in load_manifest(shards).entries():
-        episode = read_episode(shards / entry.file, entry.row_start)
+    opened = open_shards(shards)
+    for episode in opened.read(opened.episodes):
         for camera, jpegs in episode.images.items():
             out.setdefault(camera, []).append(decode_images(jpegs, camera))
     return out

@@ -31,10 +31,10 @@ from typing import Any
 import torch
 
 import train.trainer as trainer
+from contract.run_dir import RunDir
 from train.checkpoint import load_checkpoint
 from train.config import DataConfig, OptimConfig, TrainConfig
 from train.model import Batch, SCEPolicy
-from train.run_dir import RunDir
 from train.trainer import TrainRequest, restore_state
 
 

@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from contract.run_dir import METRICS
 from evaluate.drift import LEVEL_NAMES, LEVELS
-from evaluate.run_dir import METRICS
 from evaluate.store import read_json
 
 DPI = 120

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from contract import atomic
 from evaluate.errors import EvaluateError
 from evaluate.policy import ChunkPolicy
 from evaluate.rollout import run_episode
@@ -74,10 +75,9 @@ class EpisodeResult:
 
 def _save_states(path: Path, states: np.ndarray, positions: np.ndarray, success: bool) -> None:
     """npz written under a temporary name and renamed, so a reader never sees half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}.npz")
-    np.savez_compressed(tmp, states=states, positions=positions, success=np.bool_(success))
-    os.replace(tmp, path)
+    # The temp name ends in .npz too, or np.savez would add it.
+    with atomic.atomic_path(path, suffix=".npz") as tmp:
+        np.savez_compressed(tmp, states=states, positions=positions, success=np.bool_(success))
 
 
 def policy_state_mode(policy: ChunkPolicy) -> str:

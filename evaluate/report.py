@@ -21,9 +21,10 @@ from typing import Any
 
 import numpy as np
 
+from contract.run_dir import METRICS
 from evaluate.errors import EvaluateError
 from evaluate.intervals import CellCounts, Difference, Interval, differences, metric_intervals
-from evaluate.run_dir import METRICS, load_run
+from evaluate.run_dir import load_run
 from evaluate.store import read_json
 
 COLUMNS = (("fwt", "FWT ↑"), ("nbt", "NBT ↓"), ("auc", "AUC ↑"), ("final_sr", "Final SR ↑"))

@@ -1,36 +1,21 @@
-"""A trainer's run directory, as evaluation reads it.
+"""A trainer's run directory, as evaluation reads it (the layout: `contract.run_dir`).
 
-    RUN_DIR/stages.json               {"stages": [{"index": 0, "tasks": ["lift"], ...}, ...],
-                                       "shards": "<path>", "heldout": {task: [episode_id, ...]},
-                                       optionally "method", "seed"}
-    RUN_DIR/config.yaml               the trainer's resolved config (`method`, `seed` read here)
-    RUN_DIR/checkpoints/stage_XX.pt   one checkpoint per finished stage
-    RUN_DIR/eval/stage_XX/            what `evaluate_stage` writes (per-task JSON lines, summary);
-                                      `sce-eval --work-dir` writes it elsewhere and moves it here
-    RUN_DIR/metrics.json              what `evaluate_run` writes
+`RunInfo` is evaluation's view of a run: its stages in order, the shards it trained on and the
+held-out demos (from stages.json), the method and seed (config.yaml first), and where
+evaluation writes (`eval/`, `metrics.json`, `analysis/`, `plots/`).
 """
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from contract import ContractError
+from contract.run_dir import CONFIG, Plan, RunDir, Stage
 from evaluate.errors import EvaluateError
-
-STAGES = "stages.json"
-CONFIG = "config.yaml"
-METRICS = "metrics.json"
-EVAL = "eval"
-
-
-@dataclass(frozen=True)
-class Stage:
-    index: int
-    tasks: tuple[str, ...]
 
 
 @dataclass(frozen=True)
@@ -44,24 +29,28 @@ class RunInfo:
     method: str | None
     seed: int | None
 
+    @property
+    def layout(self) -> RunDir:
+        return RunDir(self.path)
+
     def checkpoint(self, stage: int) -> Path:
-        return self.path / "checkpoints" / f"stage_{stage:02d}.pt"
+        return self.layout.stage_checkpoint(stage)
 
     @property
     def eval_root(self) -> Path:
-        return self.path / EVAL
+        return self.layout.eval_root
 
     def eval_dir(self, stage: int, root: Path | None = None) -> Path:
         """Stage `stage`'s episodes under `root` (default: RUN_DIR/eval)."""
-        return (root or self.eval_root) / f"stage_{stage:02d}"
+        return self.layout.eval_dir(stage, root)
 
     @property
     def analysis_dir(self) -> Path:
-        return self.path / "analysis"
+        return self.layout.analysis_dir
 
     @property
     def plots_dir(self) -> Path:
-        return self.path / "plots"
+        return self.layout.plots_dir
 
     @property
     def tasks(self) -> list[str]:
@@ -88,18 +77,6 @@ class RunInfo:
         return [s.index for s in self.stages if self.checkpoint(s.index).exists()]
 
 
-def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise EvaluateError(f"{path}: not found (is this a run directory?)") from None
-    except (OSError, ValueError) as error:
-        raise EvaluateError(f"{path}: unreadable JSON: {error}") from error
-    if not isinstance(data, dict):
-        raise EvaluateError(f"{path}: expected a JSON object")
-    return data
-
-
 def read_config(path: Path) -> dict[str, Any]:
     """RUN_DIR/config.yaml as a mapping ({} when absent)."""
     config = path / CONFIG
@@ -112,11 +89,11 @@ def read_config(path: Path) -> dict[str, Any]:
     return data if isinstance(data, dict) else {}
 
 
-def _shards_path(run: Path, value: object) -> Path | None:
+def _shards_path(run: Path, value: str) -> Path | None:
     """The shards folder; a relative path is tried against the run directory, then as given."""
     if not value:
         return None
-    path = Path(str(value))
+    path = Path(value)
     if path.is_absolute():
         return path
     beside = run / path
@@ -125,32 +102,18 @@ def _shards_path(run: Path, value: object) -> Path | None:
 
 def load_run(path: Path) -> RunInfo:
     """Read RUN_DIR's stages.json (and config.yaml for the method and seed)."""
-    data = _read_json(path / STAGES)
-    raw = data.get("stages")
-    if not isinstance(raw, list) or not raw:
-        raise EvaluateError(f"{path / STAGES}: 'stages' must be a non-empty list")
-    stages = []
-    for position, entry in enumerate(raw):
-        try:
-            index = int(entry.get("index", position))
-            tasks = tuple(str(t) for t in entry["tasks"])
-        except (AttributeError, KeyError, TypeError, ValueError):
-            raise EvaluateError(f"{path / STAGES}: stage {position} needs 'tasks'") from None
-        if index != position or not tasks:
-            raise EvaluateError(
-                f"{path / STAGES}: stage {position} has index {index} and tasks {list(tasks)}; "
-                "stages must be numbered 0, 1, ... in order and train on at least one task"
-            )
-        stages.append(Stage(index, tasks))
+    try:
+        plan = Plan.load(RunDir(path).plan)
+    except ContractError as error:
+        raise EvaluateError(str(error)) from error
     config = read_config(path)
-    heldout = {str(t): tuple(str(e) for e in ids) for t, ids in (data.get("heldout") or {}).items()}
-    method = config.get("method", data.get("method"))
-    seed = config.get("seed", data.get("seed"))
+    method = config.get("method", plan.method)
+    seed = config.get("seed", plan.seed)
     return RunInfo(
         path=path,
-        stages=tuple(stages),
-        shards=_shards_path(path, data.get("shards")),
-        heldout=heldout,
+        stages=tuple(plan.stages),
+        shards=_shards_path(path, plan.shards),
+        heldout={task: tuple(ids) for task, ids in plan.heldout.items()},
         method=str(method) if method is not None else None,
         seed=int(seed) if seed is not None else None,
     )

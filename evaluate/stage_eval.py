@@ -28,12 +28,14 @@ from typing import Any
 
 import numpy as np
 
+from contract import atomic
+from contract.run_dir import METRICS
 from evaluate.errors import EvaluateError
 from evaluate.intervals import LEVEL, RESAMPLES, SEED, CellCounts, metric_intervals
 from evaluate.metrics import continual_metrics
 from evaluate.policy import DEFAULT_LOADER, ChunkPolicy, PolicyFactory
 from evaluate.pool import EpisodeJob, EpisodeResult, run_jobs
-from evaluate.run_dir import METRICS, RunInfo, load_run
+from evaluate.run_dir import RunInfo, load_run
 from evaluate.seeds import eval_seed
 from evaluate.store import append_json_line, read_json, read_json_lines, write_json_atomic
 
@@ -161,9 +163,7 @@ def _check_checkpoint(
             progress(f"stage {stage}: the checkpoint changed since its episodes were stored; "
                      "evaluating it again")
     if stored != (digest or ""):
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text((digest or "") + "\n", encoding="utf-8")
-        tmp.replace(path)
+        atomic.write_text(path, (digest or "") + "\n")
 
 
 def _check_settings(folder: Path, settings: EvalSettings, restart: bool) -> None:

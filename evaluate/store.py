@@ -11,18 +11,13 @@ import os
 from pathlib import Path
 from typing import Any
 
+from contract import atomic
 from evaluate.errors import EvaluateError
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
     """Write `data` as indented JSON under a temporary name, fsync, then rename into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8") as handle:
-        handle.write(json.dumps(data, indent=1, sort_keys=True) + "\n")
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
+    atomic.write_text(path, json.dumps(data, indent=1, sort_keys=True) + "\n")
 
 
 def read_json(path: Path) -> Any:

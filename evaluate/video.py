@@ -9,6 +9,7 @@ from types import TracebackType
 import cv2
 import numpy as np
 
+from contract.atomic import temp_path
 from evaluate.errors import EvaluateError
 from sim.env import CONTROL_FREQ
 
@@ -25,7 +26,8 @@ class VideoWriter:
     def __init__(self, path: Path, fps: int = CONTROL_FREQ) -> None:
         self.path = path
         self.fps = fps
-        self._tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix}")
+        # The temp name keeps the extension: OpenCV picks the container by it.
+        self._tmp = temp_path(path, path.suffix)
         self._writer: cv2.VideoWriter | None = None
 
     def write(self, frame_rgb: np.ndarray) -> None:

@@ -13,18 +13,18 @@ stage by stage where the episodes are read back (the checkpoint's sha256 and the
 
 from __future__ import annotations
 
-import hashlib
 import shutil
 from pathlib import Path
 
+from contract.run_dir import EVAL
+from contract.work_dir import key_of, move_replacing
 from evaluate.errors import EvaluateError
-from evaluate.run_dir import EVAL
 
 
 def work_folder(work_dir: Path, run_dir: Path) -> Path:
     """The folder `run_dir`'s episodes are stored in while it is evaluated. Episodes already
     in RUN_DIR/eval (an evaluation without --work-dir) are moved there to be continued."""
-    key = hashlib.sha256(str(run_dir.resolve()).encode()).hexdigest()[:16]
+    key = key_of(str(run_dir.resolve()).encode())
     work = work_dir / f"{run_dir.name}-eval-{key}"
     done = run_dir / EVAL
     if not work.exists() and done.is_dir():
@@ -39,9 +39,5 @@ def publish(work: Path, run_dir: Path) -> Path:
     if not work.is_dir():
         raise EvaluateError(f"{work}: no evaluation to move to {run_dir / EVAL}")
     out = run_dir / EVAL
-    if out.is_dir() and not out.is_symlink():
-        shutil.rmtree(out)
-    elif out.exists() or out.is_symlink():
-        out.unlink()
-    shutil.move(str(work), str(out))
+    move_replacing(work, out)
     return out

@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from contract.layout import state_names
+
 # Canonical camera name -> robosuite camera name.
 CAMERAS: dict[str, str] = {"agentview": "agentview", "eye_in_hand": "robot0_eye_in_hand"}
 
@@ -19,19 +21,10 @@ PANDA_MAX_FINGER_GAP = 0.08
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 
-# Layout of `Observation.state`: end-effector position (m, world frame), orientation as a
-# quaternion (x, y, z, w), gripper opening in [0, 1] (1 = open), then the seven arm joints (rad).
-STATE_NAMES: tuple[str, ...] = (
-    "eef_pos.x",
-    "eef_pos.y",
-    "eef_pos.z",
-    "eef_quat.x",
-    "eef_quat.y",
-    "eef_quat.z",
-    "eef_quat.w",
-    "gripper",
-    *(f"joint.{i}" for i in range(7)),
-)
+# Layout of `Observation.state`: the shards' state convention (`contract.layout.state_names`):
+# end-effector position (m, world frame), orientation as a quaternion (x, y, z, w), gripper
+# opening in [0, 1] (1 = open), then the seven arm joints (rad).
+STATE_NAMES: tuple[str, ...] = state_names(len(ARM_JOINTS))
 
 # The object state (`--state robot+objects`): world position, orientation (xyzw) and position
 # relative to the end effector (object minus eef, world frame) of the task's first two objects

@@ -15,7 +15,6 @@ resumes: a demo whose file and sidecar both exist is kept.
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -23,6 +22,7 @@ from typing import Any
 
 from tqdm import tqdm
 
+from contract import atomic
 from sim.env import checked_state_mode, make_env
 from sim.episode import RecordedEpisode
 from sim.errors import SimError
@@ -78,15 +78,6 @@ class RecordConfig:
             # Only when it is not the default, so folders recorded before it existed resume.
             **({"state": self.state} if self.state != "robot" else {}),
         }
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "w", encoding="utf-8") as handle:
-        handle.write(text)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
 
 
 def _sidecar(episode: RecordedEpisode, attempt: int, settings: dict[str, Any]) -> dict[str, Any]:
@@ -161,7 +152,7 @@ def record_demos(
                             continue
                         write_episode(episode, demo, config.fmt, config.writer)
                         meta = _sidecar(episode, attempt, settings)
-                        _atomic_write_text(sidecar, json.dumps(meta, indent=1) + "\n")
+                        atomic.write_text(sidecar, json.dumps(meta, indent=1) + "\n")
                     if meta is None:
                         raise SimError(
                             f"{task.id}: the expert failed {config.max_attempts_per_demo} "
@@ -190,5 +181,5 @@ def record_demos(
             }
     finally:
         bar.close()
-    _atomic_write_text(config.out / INDEX_NAME, json.dumps(index, indent=1) + "\n")
+    atomic.write_text(config.out / INDEX_NAME, json.dumps(index, indent=1) + "\n")
     return index

@@ -1,6 +1,6 @@
 """`sce-train`: the stage-by-stage continual-learning trainer with DETE (paper Sec. 3.4-3.5).
 
-Components: `shard_reader` (the shards, pyarrow only; nothing here imports `annotate/`),
+Components: `episodes` (the shards through `contract.reader`; nothing here imports `annotate/`),
 `stream` (stages, replay, held-out demos), `dataset` (chunks, normalisation, batches), `model/`
 (the policy and DETE), `checkpoint`, `offline`, `distributed`. The recipe is `trainer.train`;
 `inference.load_policy` serves the evaluator; `cli` is `sce-train`.

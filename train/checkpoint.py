@@ -6,12 +6,12 @@ A checkpoint holds only tensors, numbers, strings, lists and dicts, so it loads 
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from contract import atomic
 from train.errors import TrainError
 
 FORMAT = "sce-train-checkpoint"
@@ -19,17 +19,8 @@ VERSION = 1
 
 
 def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with open(tmp, "wb") as handle:
-            torch.save({"format": FORMAT, "version": VERSION, **payload}, handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with atomic.atomic_path(path) as tmp, open(tmp, "wb") as handle:
+        torch.save({"format": FORMAT, "version": VERSION, **payload}, handle)
 
 
 def load_checkpoint(path: Path, device: str | torch.device = "cpu") -> dict[str, Any]:

@@ -16,9 +16,9 @@ from typing import Annotated
 
 import typer
 
+from contract.run_dir import RunDir
 from train.config import METHODS, load_config, override
 from train.errors import TrainError
-from train.run_dir import RunDir
 from train.trainer import TrainRequest, train
 from train.work_dir import fingerprint, publish, work_folder
 

@@ -14,16 +14,16 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
-import cv2
 import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
 
+from contract import ContractError, frames
+from train.episodes import Episode
 from train.errors import TrainError
 from train.model import Batch
 from train.normalize import Normalizer
 from train.registry import Registry
-from train.shard_reader import Episode
 
 
 def step_rng(seed: int, stage: int, step: int, purpose: str) -> np.random.Generator:
@@ -33,12 +33,11 @@ def step_rng(seed: int, stage: int, step: int, purpose: str) -> np.random.Genera
 
 def decode_jpeg(data: bytes, size: int | None) -> np.ndarray:
     """JPEG bytes -> uint8 (3, S, S) RGB."""
-    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
-    if image is None:
-        raise TrainError("a stored frame is not a decodable JPEG")
-    if size is not None and image.shape[0] != size:
-        image = cv2.resize(image, (size, size), interpolation=cv2.INTER_AREA)
-    return np.ascontiguousarray(image[:, :, ::-1].transpose(2, 0, 1))
+    try:
+        image = frames.decode_jpeg(data, size)
+    except ContractError as exc:
+        raise TrainError(str(exc)) from exc
+    return np.ascontiguousarray(image.transpose(2, 0, 1))
 
 
 def skill_key(episode: Episode, frame: int, shared_skills: bool) -> str:

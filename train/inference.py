@@ -14,12 +14,13 @@ import cv2
 import numpy as np
 import torch
 
+from contract.frames import decode_jpeg
+from contract.run_dir import RunDir
 from train.checkpoint import load_checkpoint
 from train.errors import TrainError
 from train.model import Features, SCEPolicy
 from train.normalize import Normalizer
 from train.registry import Registry
-from train.run_dir import RunDir
 from train.trainer import restore_state
 
 # The shards store JPEG frames (sce-annotate's default quality); the live camera image goes
@@ -70,11 +71,8 @@ class LoadedPolicy:
             )
             if not ok:
                 raise TrainError(f"cannot encode the {camera} image")
-            decoded = cv2.imdecode(encoded, cv2.IMREAD_COLOR)[:, :, ::-1]
-            if decoded.shape[0] != self.image_size:
-                decoded = cv2.resize(
-                    decoded, (self.image_size, self.image_size), interpolation=cv2.INTER_AREA
-                )
+            # Decoded as training decodes the stored frames: the policy sees the same pixels.
+            decoded = decode_jpeg(encoded.tobytes(), self.image_size)
             frames.append(decoded.transpose(2, 0, 1))
         array = np.stack(frames)[None].astype(np.float32) / 255.0
         return torch.from_numpy(array).to(self.device)

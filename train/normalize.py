@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from train.shard_reader import Episode
+from train.episodes import Episode
 
 # Nearly constant dimensions (a quaternion held fixed) would otherwise be blown up to noise.
 MIN_STD = 1e-2

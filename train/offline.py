@@ -12,10 +12,10 @@ import numpy as np
 import torch
 
 from train.dataset import build_samples, skill_key, step_rng
+from train.episodes import Episode
 from train.model import SCEPolicy
 from train.normalize import Normalizer
 from train.registry import Registry
-from train.shard_reader import Episode
 
 
 @torch.no_grad()

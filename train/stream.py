@@ -8,43 +8,14 @@ the seed and keyed on the task id, so they do not change when tasks are appended
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import yaml
 
+from contract.reader import Shards
+from contract.run_dir import Stage
 from train.errors import TrainError
-from train.shard_reader import ShardIndex
-
-
-@dataclass(frozen=True)
-class Stage:
-    index: int
-    tasks: tuple[str, ...]
-    train: tuple[str, ...]  # episode ids of this stage's tasks
-    replay: tuple[str, ...]  # episode ids kept from earlier tasks
-
-    def episodes(self) -> tuple[str, ...]:
-        return self.train + self.replay
-
-    def to_json(self) -> dict[str, Any]:
-        return {
-            "index": self.index,
-            "tasks": list(self.tasks),
-            "train": list(self.train),
-            "replay": list(self.replay),
-        }
-
-    @classmethod
-    def from_json(cls, data: dict[str, Any]) -> Stage:
-        return cls(
-            index=int(data["index"]),
-            tasks=tuple(data["tasks"]),
-            train=tuple(data["train"]),
-            replay=tuple(data["replay"]),
-        )
 
 
 def _rng(seed: int, *keys: str) -> np.random.Generator:
@@ -70,7 +41,7 @@ def read_stages_file(path: Path) -> list[list[str]]:
 
 
 def split_heldout(
-    index: ShardIndex, task: str, per_task: int, seed: int
+    index: Shards, task: str, per_task: int, seed: int
 ) -> tuple[list[str], list[str]]:
     """(train ids, held-out ids) of one task; at least one demo always stays for training."""
     refs = sorted(index.by_task(task), key=lambda e: (e.source_name, e.episode_id))
@@ -83,7 +54,7 @@ def split_heldout(
 
 
 def plan_stages(
-    index: ShardIndex,
+    index: Shards,
     groups: list[list[str]],
     replay_per_task: int,
     heldout_per_task: int,
@@ -121,7 +92,7 @@ def plan_stages(
     return stages, heldout
 
 
-def default_groups(index: ShardIndex, multitask: bool) -> list[list[str]]:
+def default_groups(index: Shards, multitask: bool) -> list[list[str]]:
     """One task per stage in manifest order; multitask learns them all in one stage."""
     tasks = list(index.task_order)
     return [tasks] if multitask else [[t] for t in tasks]

@@ -26,20 +26,22 @@ import torch
 from torch.nn.parallel import DistributedDataParallel
 from tqdm import tqdm
 
+from contract import ContractError, atomic
+from contract.reader import Shards
+from contract.run_dir import Plan, RunDir, Stage
 from train.checkpoint import load_checkpoint, save_checkpoint
 from train.config import TrainConfig, dump_config, load_config
 from train.cores import local_ranks, training_threads
 from train.dataset import build_samples, decode_jpeg, skill_key, stage_loader, step_rng
 from train.distributed import DistContext, init_distributed
+from train.episodes import Episode, open_shards, read_episodes
 from train.errors import TrainError
 from train.model import PolicySpec, SCEPolicy
 from train.normalize import Normalizer
 from train.offline import offline_metrics
 from train.progress import StageLog
 from train.registry import Registry
-from train.run_dir import Plan, RunDir, atomic_write_text
-from train.shard_reader import Episode, ShardIndex, open_shards, read_episodes
-from train.stream import Stage, default_groups, plan_stages, read_stages_file
+from train.stream import default_groups, plan_stages, read_stages_file
 
 StageCallback = Callable[[RunDir, int], None]
 PRETRAIN_STAGE = -1
@@ -76,7 +78,7 @@ class RunState:
 # -- plan ---------------------------------------------------------------------------------
 
 
-def _groups(request: TrainRequest, index: ShardIndex) -> list[list[str]]:
+def _groups(request: TrainRequest, index: Shards) -> list[list[str]]:
     multitask = request.config.preset.single_stage
     groups: list[list[str]] | None = None
     if request.stages_file is not None:
@@ -88,7 +90,7 @@ def _groups(request: TrainRequest, index: ShardIndex) -> list[list[str]]:
     return [[t for g in groups for t in g]] if multitask else groups
 
 
-def _make_plan(request: TrainRequest, index: ShardIndex, previous: Plan | None) -> Plan:
+def _make_plan(request: TrainRequest, index: Shards, previous: Plan | None) -> Plan:
     config = request.config
     replay = config.data.replay_per_task if config.preset.replay else 0
     groups = _groups(request, index)
@@ -108,7 +110,7 @@ def _make_plan(request: TrainRequest, index: ShardIndex, previous: Plan | None) 
     )
     versions = dict(previous.skillbase_versions) if previous else {}
     for stage in stages:
-        versions.setdefault(stage.index, int(index.skillbase.get("version") or 0))
+        versions.setdefault(stage.index, index.skillbase_version)
     return Plan(
         method=config.method,
         seed=config.seed,
@@ -123,7 +125,7 @@ def _make_plan(request: TrainRequest, index: ShardIndex, previous: Plan | None) 
 # -- checkpoints ----------------------------------------------------------------------------
 
 
-def _payload(state: RunState, stage: int, index: ShardIndex | None) -> dict[str, Any]:
+def _payload(state: RunState, stage: int, index: Shards | None) -> dict[str, Any]:
     names = index.skill_names() if index is not None else {}
     return {
         "spec": state.policy.spec.to_json(),
@@ -220,7 +222,7 @@ def _train_stage(
     stage: int,
     episodes: list[Episode],
     steps: int,
-    index: ShardIndex,
+    index: Shards,
     label: str,
 ) -> None:
     config = request.config
@@ -362,7 +364,14 @@ def _tensorboard(run: RunDir, context: DistContext) -> Any:
 # -- the run --------------------------------------------------------------------------------
 
 
-def _prepare_run(request: TrainRequest, context: DistContext) -> tuple[RunDir, Plan, ShardIndex]:
+def _load_plan(path: Path) -> Plan:
+    try:
+        return Plan.load(path)
+    except ContractError as exc:
+        raise TrainError(str(exc)) from exc
+
+
+def _prepare_run(request: TrainRequest, context: DistContext) -> tuple[RunDir, Plan, Shards]:
     run = RunDir(request.out)
     index = open_shards(request.shards)
     exists = run.plan.exists()
@@ -370,7 +379,7 @@ def _prepare_run(request: TrainRequest, context: DistContext) -> tuple[RunDir, P
         if not exists:
             raise TrainError(f"{run.root}: nothing to continue (no stages.json)")
         request.config = load_config(run.config)
-        previous = Plan.load(run.plan)
+        previous = _load_plan(run.plan)
         missing = [s.index for s in previous.stages if s.index not in run.completed_stages()]
         if missing:
             raise TrainError(f"{run.root}: stages {missing} are unfinished; use --resume first")
@@ -380,7 +389,7 @@ def _prepare_run(request: TrainRequest, context: DistContext) -> tuple[RunDir, P
         if not exists:
             raise TrainError(f"{run.root}: nothing to resume (no stages.json)")
         request.config = load_config(run.config)
-        plan = Plan.load(run.plan)
+        plan = _load_plan(run.plan)
     else:
         if exists:
             raise TrainError(
@@ -388,7 +397,7 @@ def _prepare_run(request: TrainRequest, context: DistContext) -> tuple[RunDir, P
             )
         plan = _make_plan(request, index, None)
     if context.main:
-        atomic_write_text(run.config, dump_config(request.config))
+        atomic.write_text(run.config, dump_config(request.config))
         plan.save(run.plan)
         source = request.shards / "skillbase.json"
         if source.exists():
@@ -466,7 +475,7 @@ def _threads(run: RunDir, config: TrainConfig, context: DistContext) -> int:
         return int(json.loads(stored.read_text(encoding="utf-8"))["threads"])
     threads = training_threads(config.threads, config.data.workers, local_ranks(context.world))
     if config.threads is None and context.main:
-        atomic_write_text(stored, json.dumps({"threads": threads}) + "\n")
+        atomic.write_text(stored, json.dumps({"threads": threads}) + "\n")
     return threads
 
 
@@ -527,7 +536,7 @@ def train(request: TrainRequest) -> RunDir:
             # kill before it redoes the stage's tail from last.pt and rewrites the metrics.
             _write_offline(run, plan, index, state, stage, config)
             if state.normalizer is not None:
-                atomic_write_text(
+                atomic.write_text(
                     run.normalizer(stage.index), json.dumps(state.normalizer.to_json()) + "\n"
                 )
             save_checkpoint(run.stage_checkpoint(stage.index), _payload(state, stage.index, index))
@@ -541,7 +550,7 @@ def train(request: TrainRequest) -> RunDir:
 
 
 def _write_offline(
-    run: RunDir, plan: Plan, index: ShardIndex, state: RunState, stage: Stage, config: TrainConfig
+    run: RunDir, plan: Plan, index: Shards, state: RunState, stage: Stage, config: TrainConfig
 ) -> None:
     seen = [t for s in plan.stages[: stage.index + 1] for t in s.tasks]
     refs_by_id = index.by_id()
@@ -558,4 +567,4 @@ def _write_offline(
             config.preset.shared_skills,
             seed=config.seed,
         )
-    atomic_write_text(run.offline_metrics(stage.index), json.dumps(result, indent=1) + "\n")
+    atomic.write_text(run.offline_metrics(stage.index), json.dumps(result, indent=1) + "\n")

@@ -14,11 +14,11 @@ import hashlib
 import shutil
 from pathlib import Path
 
+from contract.manifest import MANIFEST
+from contract.run_dir import RunDir
+from contract.work_dir import KEY_LENGTH, move_replacing, prune_stale
 from train.config import TrainConfig, dump_config
 from train.errors import TrainError
-from train.run_dir import RunDir
-
-HEX = "0123456789abcdef"
 
 
 def fingerprint(
@@ -34,23 +34,18 @@ def fingerprint(
     digest.update(repr(stage_tasks).encode())
     if pretrain_tasks:  # only when given, so the keys of runs without it stay what they were
         digest.update(repr(pretrain_tasks).encode())
-    for path in (shards / "manifest.json", stages_file, pretrain_shards):
+    for path in (shards / MANIFEST, stages_file, pretrain_shards):
         if path is not None and path.is_dir():
-            path = path / "manifest.json"
+            path = path / MANIFEST
         digest.update(path.read_bytes() if path is not None and path.is_file() else b"-")
-    return digest.hexdigest()[:16]
+    return digest.hexdigest()[:KEY_LENGTH]
 
 
 def work_folder(work_dir: Path, out: Path, key: str) -> tuple[Path, bool]:
     """The folder to train in and whether it holds a run to resume. Folders of the same
     `--out` made for other inputs are stale and removed."""
     work = work_dir / f"{out.name}-{key}"
-    for stale in work_dir.glob(f"{out.name}-*"):
-        base, _, other = stale.name.rpartition("-")
-        # `er` must not take `er-s0-<key>` for its own: the name is <out name>-<16 hex digits>.
-        mine = base == out.name and len(other) == len(key) and set(other) <= set(HEX)
-        if mine and stale != work and stale.is_dir():
-            shutil.rmtree(stale)
+    prune_stale(work_dir, out.name, work)
     resume = RunDir(work).plan.is_file()
     if work.exists() and not resume:  # killed before its plan was written: nothing to keep
         shutil.rmtree(work)
@@ -67,10 +62,5 @@ def publish(work: Path, out: Path) -> None:
     # The plan goes last: a reader that finds stages.json in `out` finds the whole run.
     entries = sorted(work.iterdir(), key=lambda p: p == plan)
     for entry in entries:
-        target = out / entry.name
-        if target.is_dir() and not target.is_symlink():
-            shutil.rmtree(target)
-        elif target.exists() or target.is_symlink():
-            target.unlink()
-        shutil.move(str(entry), str(target))  # a rename on one filesystem
+        move_replacing(entry, out / entry.name)
     work.rmdir()

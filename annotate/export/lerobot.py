@@ -1,7 +1,7 @@
 """`sce-annotate export SHARDS --format lerobot --out DIR`: shards -> a LeRobot v3.0 dataset.
 
-The shards are read through their own modules (`annotate.manifest`, `annotate.shards`), one
-episode at a time; JPEG frames are decoded and re-encoded as video (`annotate.export.video`);
+The shards are read through the contract's reader (`contract.manifest`, `contract.reader`),
+one episode at a time; JPEG frames are decoded and re-encoded as video (`annotate.export.video`);
 the skill annotation rides along in LeRobot's subtask convention (`annotate.export.skills`).
 The dataset is built in `.<name>.incomplete` beside DIR and renamed to DIR when complete, so
 DIR either does not exist or is a whole dataset; a killed export leaves only the staging
@@ -17,7 +17,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
 from tqdm import tqdm
 
 from annotate.errors import BadInputError
@@ -26,9 +25,11 @@ from annotate.export.errors import ExportError
 from annotate.export.lerobot_format import fsync_tree, write_json
 from annotate.export.skills import subtask_names
 from annotate.export.writer import DatasetWriter
-from annotate.manifest import MANIFEST, TOOL_VERSION, EpisodeEntry, load_manifest
 from annotate.readers.video import decode_images
-from annotate.shards import EpisodeRows, read_episode
+from contract import ContractError
+from contract.manifest import MANIFEST, SKILLBASE_COPY, TOOL_VERSION, EpisodeRecord, read_manifest
+from contract.reader import read_rows
+from contract.writer import EpisodeRows
 from skillbase import SkillBaseError
 from skillbase import load as load_skillbase
 
@@ -70,11 +71,11 @@ def infer_fps(shards: Path, first: EpisodeRows) -> int:
     return max(1, round(1.0 / float(np.median(steps))))
 
 
-def _read(shards: Path, entry: EpisodeEntry) -> EpisodeRows:
+def _read(shards: Path, entry: EpisodeRecord) -> EpisodeRows:
     path = shards / entry.file
     try:
-        episode = read_episode(path, entry.row_start)
-    except (OSError, ValueError, KeyError, pa.ArrowException) as err:
+        episode = read_rows(path, entry.row_start)
+    except ContractError as err:
         raise ExportError(f"{path}: cannot read episode {entry.episode_id} ({err})") from err
     if episode.episode_id != entry.episode_id or len(episode.timestamps) != entry.frames:
         raise ExportError(f"{path}: rows at {entry.row_start} are not episode "
@@ -99,28 +100,28 @@ def export_lerobot(shards: Path, out: Path, config: ExportConfig | None = None, 
         raise ExportError(f"{out}: already exists; remove it or choose another --out")
     if not (shards / MANIFEST).is_file():
         raise ExportError(f"{shards}: no {MANIFEST} (not a shards folder written by sce-annotate)")
-    manifest = load_manifest(shards)
     try:
-        entries = manifest.entries()
-    except (KeyError, TypeError, IndexError, ValueError) as err:
-        raise ExportError(f"{shards / MANIFEST}: damaged episode list ({err})") from err
+        manifest = read_manifest(shards)
+    except ContractError as err:
+        raise ExportError(str(err)) from err
+    entries = manifest.episodes
     if manifest.layout is None or not entries:
         raise ExportError(f"{shards}: the shards hold no episodes")
     # The first episode is read and decoded while the rest is set up, each next one while
     # this one is encoded (both release the GIL): the export then runs at about the encoder's
     # own speed.
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="export-read") as reader:
-        def load(entry: EpisodeEntry) -> tuple[EpisodeRows, dict[str, np.ndarray]]:
+        def load(entry: EpisodeRecord) -> tuple[EpisodeRows, dict[str, np.ndarray]]:
             episode = _read(shards, entry)
             return episode, _decode(episode, shards / entry.file)
 
         ahead: Future[tuple[EpisodeRows, dict[str, np.ndarray]]] = reader.submit(
             load, entries[0])
         try:
-            base = load_skillbase(shards / "skillbase.json")
+            base = load_skillbase(shards / SKILLBASE_COPY)
         except SkillBaseError as err:
             raise ExportError(str(err)) from err
-        names = subtask_names(base, shards / "skillbase.json")
+        names = subtask_names(base, shards / SKILLBASE_COPY)
         staging = out.parent / f".{out.name}.incomplete"
         if staging.exists():
             shutil.rmtree(staging)  # a killed export's leftover: nothing in it is reused
@@ -145,11 +146,11 @@ def export_lerobot(shards: Path, out: Path, config: ExportConfig | None = None, 
                     bar.update(entry.frames)
             assert writer is not None  # there is at least one entry
             writer.finish(names, config.robot_type)
-            shutil.copyfile(shards / "skillbase.json", staging / SKILLBASE_PATH)
+            shutil.copyfile(shards / SKILLBASE_COPY, staging / SKILLBASE_PATH)
             write_json(staging / PROVENANCE_PATH, {
                 "tool": "sce-annotate export", "tool_version": TOOL_VERSION,
                 "shards": str(shards.resolve()),
-                "shards_skillbase": manifest.skillbase,
+                "shards_skillbase": manifest.skillbase.to_json() if manifest.skillbase else {},
                 "skillbase_version": base.version,
                 "subtasks": "skill id = subtask_index (meta/subtasks.parquet, "
                             "meta/skillbase.json)",

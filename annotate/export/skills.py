@@ -26,7 +26,7 @@ import pyarrow.parquet as pq
 
 from annotate.export.errors import ExportError
 from annotate.export.lerobot_format import EPISODES_PATH, SUBTASKS_PATH, scalar
-from annotate.shards import EpisodeRows
+from contract.writer import EpisodeRows
 from skillbase import SkillBase
 
 SUBTASK_INDEX = "subtask_index"

@@ -35,7 +35,8 @@ from annotate.export.stats import (
     to_json,
 )
 from annotate.export.video import VideoEncoder, video_info
-from annotate.shards import EpisodeRows, Layout
+from contract.layout import Layout
+from contract.writer import EpisodeRows
 
 BOOKKEEPING = ("timestamp", "frame_index", "episode_index", "index", "task_index")
 

@@ -19,6 +19,7 @@ from typing import Any
 
 import yaml
 
+from contract import atomic
 from sim.errors import SimError
 
 CONFIG_NAME = "config.yaml"
@@ -75,9 +76,7 @@ def write_config(folder: Path, root: Path | None = None) -> Path:
     if existing == wanted:
         return path
     folder.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{CONFIG_NAME}.tmp-{os.getpid()}")
-    tmp.write_text(yaml.safe_dump(wanted, sort_keys=True), encoding="utf-8")
-    os.replace(tmp, path)
+    atomic.write_text(path, yaml.safe_dump(wanted, sort_keys=True))
     return path
 
 

@@ -12,12 +12,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
 
+from contract.atomic import temp_path
 from sim.errors import SimError
-
-
-def temp_path(final: Path) -> Path:
-    """The sibling temp name: same folder (so os.replace is a rename), hidden, per process."""
-    return final.with_name(f".{final.name}.tmp-{os.getpid()}")
 
 
 def _remove(path: Path) -> None:

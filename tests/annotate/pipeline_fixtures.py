@@ -156,8 +156,8 @@ class _OsWithReplace:
 def _install(point: str, nth: int) -> None:
     import pyarrow.parquet as pq
 
-    import annotate.manifest
     import annotate.pipeline
+    import contract.atomic
     import skillbase.store
 
     if point == "write_part_before":
@@ -170,7 +170,14 @@ def _install(point: str, nth: int) -> None:
         store = skillbase.store.LockedSession
         store.commit = _after(store.commit, nth)  # type: ignore[method-assign]
     elif point == "manifest_replace":
-        annotate.manifest.os = _OsWithReplace(_before(os.replace, nth))  # type: ignore[assignment]
+        # contract.atomic renames the parts too: only the manifest's renames count.
+        manifest_replace = _before(os.replace, nth)
+
+        def replace(src: Any, dst: Any, *args: Any, **kwargs: Any) -> Any:
+            rename = manifest_replace if Path(dst).name == "manifest.json" else os.replace
+            return rename(src, dst, *args, **kwargs)
+
+        contract.atomic.os = _OsWithReplace(replace)  # type: ignore[assignment]
     else:
         raise SystemExit(f"unknown crash point {point!r}")
 

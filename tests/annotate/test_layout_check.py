@@ -24,7 +24,7 @@ from annotate.layout_check import misfits
 from annotate.prepare import demo_shape
 from annotate.readers import get_reader
 from annotate.readers.base import EpisodeShape, ReadOptions
-from annotate.shards import Layout, state_names
+from contract.layout import Layout, state_names
 from tests.annotate.readers import lerobot_fixtures
 from tests.annotate.readers import ros_fixtures as fx
 from tests.annotate.readers.test_hdf5 import write_robomimic

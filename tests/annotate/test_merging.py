@@ -15,7 +15,7 @@ import pytest
 from annotate.config import AnnotateConfig
 from annotate.merging import merge_same_skill
 from annotate.pipeline import annotate
-from annotate.shards import SCHEMA_VERSION
+from contract.schema import SCHEMA_VERSION
 
 HUMAN = Path(__file__).resolve().parents[1] / "data" / "robosuite-human"
 

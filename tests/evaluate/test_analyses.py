@@ -32,17 +32,17 @@ def shards(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_samples_come_from_the_manifest_with_segments(shards: Path) -> None:
-    lift = [e for e in manifest_episodes(shards) if e["task"] == "lift"]
-    episodes = task_episodes(shards, "lift", (lift[1]["episode_id"],), CAMERAS, 16, limit=1)
+    lift = [e for e in manifest_episodes(shards) if e.task == "lift"]
+    episodes = task_episodes(shards, "lift", (lift[1].episode_id,), CAMERAS, 16, limit=1)
     (episode,) = episodes
-    assert episode.episode_id == lift[1]["episode_id"] and episode.task == "lift"
+    assert episode.episode_id == lift[1].episode_id and episode.task == "lift"
     assert episode.images["agentview"].shape == (episode.length, 16, 16, 3)
     assert episode.state.shape == (episode.length, 15)
     assert episode.boundary[0] == "start" and "gripper" in episode.boundary
 
 
 def test_drift_anchor_and_alpha_analyses(shards: Path, tmp_path: Path) -> None:
-    lift_ids = [e["episode_id"] for e in manifest_episodes(shards) if e["task"] == "lift"]
+    lift_ids = [e.episode_id for e in manifest_episodes(shards) if e.task == "lift"]
     run_dir = make_run(tmp_path / "run", [["lift"], ["stack"]], shards=shards,
                        heldout={"lift": lift_ids[1:]})
     # The reference stage's evaluation keeps its simulator states: the shared anchors.

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 
 from train.dataset import batch_keys, build_samples, stage_loader
+from train.episodes import open_shards, read_episodes
 from train.normalize import Normalizer
 from train.registry import Registry
-from train.shard_reader import open_shards, read_episodes
 
 
 def _samples(shards: Path, chunk: int = 4, cache_mb: int = 64):  # type: ignore[no-untyped-def]

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from train.episodes import open_shards
 from train.errors import TrainError
-from train.shard_reader import open_shards
 from train.stream import default_groups, plan_stages, read_stages_file
 
 

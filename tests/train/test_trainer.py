@@ -13,6 +13,7 @@ import pytest
 import torch
 import yaml
 
+from contract.run_dir import Plan, RunDir
 from tests.train.conftest import (
     REPO,
     TASKS,
@@ -21,10 +22,9 @@ from tests.train.conftest import (
     tiny_cli_args,
     tiny_config,
 )
-from train import shard_reader
+from train import episodes as train_episodes
 from train.config import METHODS, TrainConfig, dump_config
 from train.errors import TrainError
-from train.run_dir import Plan, RunDir
 from train.trainer import TrainRequest, train
 
 
@@ -71,7 +71,7 @@ def test_nothing_from_a_later_stage_is_read_before_its_stage(
 ) -> None:
     reads: list[tuple[int, str]] = []  # (stages finished so far, task of the episode read)
     finished = [0]
-    original = shard_reader.read_episodes
+    original = train_episodes.read_episodes
 
     def spy(index, refs, cameras):  # type: ignore[no-untyped-def]
         reads.extend((finished[0], r.task) for r in refs)
@@ -98,9 +98,9 @@ def test_normalisation_uses_only_the_stage_data(shards: Path, tmp_path: Path) ->
     run = _run(shards, tmp_path / "norm", config)  # fit once, on the first stage's episodes
     first = torch.load(run.stage_checkpoint(0), weights_only=True)["normalizer"]
     plan = Plan.load(run.plan)
-    index = shard_reader.open_shards(shards)
+    index = train_episodes.open_shards(shards)
     refs = [e for e in index.episodes if e.episode_id in plan.stages[0].train]
-    episodes = shard_reader.read_episodes(index, refs, index.cameras)
+    episodes = train_episodes.read_episodes(index, refs, index.cameras)
     from train.normalize import Normalizer
 
     expected = Normalizer.from_episodes(episodes).to_json()

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from contract.run_dir import RunDir
 from tests.train.conftest import (
     TASKS,
     run_kill_driver,
@@ -16,7 +17,6 @@ from tests.train.conftest import (
     tiny_config,
 )
 from train.errors import TrainError
-from train.run_dir import RunDir
 from train.work_dir import fingerprint, publish, work_folder
 
 

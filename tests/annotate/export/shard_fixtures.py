@@ -1,7 +1,7 @@
 """Small shards folders for the export tests, written with the annotator's own writers.
 
-Episodes are synthetic but every file is the real one: parts by `annotate.shards.write_part`,
-the manifest by `annotate.manifest.save_manifest`, the skill base by a `skillbase` session.
+Episodes are synthetic but every file is the real one: parts by `contract.writer.write_part`,
+the manifest by `contract.manifest.save_manifest`, the skill base by a `skillbase` session.
 Frames are smooth moving patterns (what a video codec meets in camera images), JPEG-encoded
 as the annotator stores them.
 """
@@ -14,8 +14,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from annotate.manifest import Manifest, save_manifest
-from annotate.shards import EpisodeRows, Layout, part_path, schema, state_names, write_part
+from contract.layout import Layout, state_names
+from contract.manifest import EpisodeRecord, Manifest, PartRecord, SkillBaseRecord, save_manifest
+from contract.schema import part_path, schema
+from contract.writer import EpisodeRows, write_part
 from skillbase import open_session
 
 FPS = 20
@@ -112,16 +114,16 @@ def write_shards(root: Path, per_task: int = 2, size: int = 32, lengths: tuple[i
                 )
                 decoded[episode_id] = [np.stack([decode(j) for j in jpegs[c]]) for c in CAMERAS]
                 start = sum(r.timestamps.shape[0] for r in rows)
-                manifest.episodes.append({
-                    "episode_id": episode_id, "episode_index": index, "task": task,
-                    "frames": length, "file": str(part.relative_to(root)),
-                    "rows": [start, start + length], "skills": [s for s, _ in skills],
-                })
+                manifest.episodes.append(EpisodeRecord(
+                    episode_id=episode_id, episode_index=index, task=task,
+                    frames=length, file=str(part.relative_to(root)),
+                    rows=(start, start + length), skills=tuple(s for s, _ in skills),
+                ))
                 rows.append(episode)
                 episodes.append(episode)
             count = write_part(part, rows, target)
-            manifest.parts[str(part.relative_to(root))] = {"rows": count}
+            manifest.parts[str(part.relative_to(root))] = PartRecord(rows=count)
         base = session.commit()
-    manifest.skillbase = {"version": base.version}
+    manifest.skillbase = SkillBaseRecord(version=base.version)
     save_manifest(manifest, root)
     return Shards(root=root, episodes=episodes, frames=decoded)
