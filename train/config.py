@@ -22,6 +22,7 @@ import yaml
 
 from train.errors import TrainError
 from train.methods import PRESETS, MethodPreset
+from train.normalize import MIN_STD
 
 Method = Literal[
     "sequential", "er", "task-moe", "sce", "sce-no-csg", "sce-no-teb", "sce-no-eeb", "multitask"
@@ -51,6 +52,8 @@ class DataConfig:
         (SI states, the controller's actions in [-1, 1]); "per-stage" refits them on each
         stage's data (current tasks + replay), the older behaviour. docs/TRAINING.md has the
         measurement behind the default.
+    min_std: the least std a fitted dimension gets. A dimension the first task holds still
+        (lift's gripper rotation) reaches later tasks enlarged by up to 1/min_std.
     """
 
     chunk: int = 8
@@ -62,11 +65,14 @@ class DataConfig:
     cache_frames_mb: int = 2048
     workers: int = 0
     normalizer: NormalizerFit = "first"
+    min_std: float = MIN_STD
 
     def __post_init__(self) -> None:
         if self.normalizer not in get_args(NormalizerFit):
             choices = ", ".join(get_args(NormalizerFit))
             raise TrainError(f"data.normalizer must be one of {choices}, got {self.normalizer!r}")
+        if not self.min_std > 0:
+            raise TrainError(f"data.min_std must be > 0, got {self.min_std}")
         if self.chunk < 1:
             raise TrainError(f"data.chunk must be >= 1, got {self.chunk}")
         if self.replay_per_task < 0 or self.heldout_per_task < 0:

@@ -10,6 +10,7 @@ import numpy as np
 from train.episodes import Episode
 
 # Nearly constant dimensions (a quaternion held fixed) would otherwise be blown up to noise.
+# The default floor; `data.min_std` sets it per run (docs/TRAINING.md, "Normaliser").
 MIN_STD = 1e-2
 
 
@@ -33,14 +34,17 @@ class Normalizer:
         )
 
     @classmethod
-    def from_episodes(cls, episodes: list[Episode]) -> Normalizer:
+    def from_episodes(cls, episodes: list[Episode], min_std: float = MIN_STD) -> Normalizer:
+        """Mean and std of every state and action dimension, each std at least `min_std`.
+        Statistics kept for a whole stream meet later tasks that move a dimension the first
+        held still: the floor bounds how much such a dimension is enlarged (1/min_std)."""
         state = np.concatenate([e.state for e in episodes]).astype(np.float64)
         action = np.concatenate([e.action for e in episodes]).astype(np.float64)
         return cls(
             state_mean=state.mean(0).astype(np.float32),
-            state_std=np.maximum(state.std(0), MIN_STD).astype(np.float32),
+            state_std=np.maximum(state.std(0), min_std).astype(np.float32),
             action_mean=action.mean(0).astype(np.float32),
-            action_std=np.maximum(action.std(0), MIN_STD).astype(np.float32),
+            action_std=np.maximum(action.std(0), min_std).astype(np.float32),
         )
 
     def state(self, state: np.ndarray) -> np.ndarray:

@@ -230,7 +230,7 @@ def _train_stage(
         first = episodes[0]
         state.normalizer = Normalizer.identity(first.state.shape[1], first.action.shape[1])
     elif state.normalizer is None or config.data.normalizer == "per-stage":
-        state.normalizer = Normalizer.from_episodes(episodes)
+        state.normalizer = Normalizer.from_episodes(episodes, config.data.min_std)
     normalizer = state.normalizer
     _register(state, episodes, config)
     policy = state.policy
