@@ -2,7 +2,9 @@
 
 (a) Annotation frames/s (stub grounder, one process) against the floor: the same frames read by
     the same readers, JPEG-encoded and written as the same Parquet rows, with no segmentation,
-    grounding, skill base or manifest. Target ratio (floor time / annotation time) >= 0.8.
+    grounding, skill base or manifest. Target ratio (floor time / annotation time) >= 0.8: the
+    median of the per-repeat ratios over --repeats (the two alternate within a repeat), with
+    the ratio of CPU seconds beside it, which moves less with the load of other processes.
 (b) Speedup of --workers 2 over --workers 1 on enough inputs that the pool start-up is
     amortised. Target >= 1.7; the machine may have 2 cores shared with other work, and the
     grounding + writing in the main process is serial, so read the number with that in mind.
@@ -10,6 +12,7 @@
     <= 1.2x: memory is bounded by the flush window and the workers' window, not by the inputs.
 
     .venv/bin/python bench/bench_annotate.py [--demos 3] [--copies 24] [--image-size 84] [--runs 3]
+        [--repeats 5]
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 from results_file import merge_results  # bench/ is on sys.path
+from spread import ratios
 
 from annotate.config import AnnotateConfig
 from annotate.pipeline import annotate
@@ -112,20 +116,53 @@ def annotation(inputs: Path, config: AnnotateConfig) -> Callable[[Path], int]:
     return work
 
 
-def throughput(inputs: Path, scratch: Path, runs: int) -> dict[str, float]:
+def _timed(work: Callable[[Path], int], scratch: Path) -> tuple[float, float, int]:
+    """Wall and CPU seconds (this process: --workers 1 runs in it) of work(fresh folder)."""
+    out = scratch / f"out-{time.monotonic_ns()}"
+    cpu = _cpu(resource.getrusage(resource.RUSAGE_SELF))
+    start = time.perf_counter()
+    frames = work(out)
+    wall = time.perf_counter() - start
+    cpu = _cpu(resource.getrusage(resource.RUSAGE_SELF)) - cpu
+    shutil.rmtree(out)
+    return wall, cpu, frames
+
+
+def throughput(inputs: Path, scratch: Path, repeats: int) -> dict[str, object]:
+    """(a) as the other scripts measure a ratio (`spread`): annotation and floor alternate
+    within every repeat, first one then the other, the ratio is taken per repeat (wall and
+    CPU seconds), and the median is reported with its min and max, beside the best-of figures
+    and the load average before and after."""
     config = AnnotateConfig()
-    annotate_s = floor_s = float("inf")
-    for _ in range(runs):  # alternate, so that both see the same load from other processes
-        seconds, frames = best_of(1, annotation(inputs, config), scratch)
-        annotate_s = min(annotate_s, seconds)
-        seconds, floor_frames = best_of(1, lambda out: floor(inputs, out, config), scratch)
-        floor_s = min(floor_s, seconds)
-    assert frames == floor_frames, (frames, floor_frames)
-    ratio = floor_s / annotate_s
-    print(f"(a) annotate {frames / annotate_s:8.1f} frames/s  floor {frames / floor_s:8.1f} "
-          f"frames/s  ratio {ratio:.3f} (target >= 0.8)")
-    return {"frames": frames, "annotate_frames_per_s": round(frames / annotate_s, 1),
-            "floor_frames_per_s": round(frames / floor_s, 1), "ratio": round(ratio, 3)}
+    jobs = {"annotate": annotation(inputs, config),
+            "floor": lambda out: floor(inputs, out, config)}
+    wall: dict[str, list[float]] = {name: [] for name in jobs}
+    cpu: dict[str, list[float]] = {name: [] for name in jobs}
+    frames: dict[str, int] = {}
+    load_before = os.getloadavg()
+    for repeat in range(repeats):
+        for name in (list(jobs) if repeat % 2 == 0 else list(jobs)[::-1]):
+            seconds, cpu_seconds, frames[name] = _timed(jobs[name], scratch)
+            wall[name].append(seconds)
+            cpu[name].append(cpu_seconds)
+    load_after = os.getloadavg()
+    assert frames["annotate"] == frames["floor"], frames
+    count = frames["annotate"]
+    ratio = ratios(wall["floor"], wall["annotate"])
+    cpu_ratio = ratios(cpu["floor"], cpu["annotate"])
+    best = {name: min(times) for name, times in wall.items()}
+    best_ratio = best["floor"] / best["annotate"]
+    print(f"(a) annotate {count / best['annotate']:8.1f} frames/s  floor "
+          f"{count / best['floor']:8.1f} frames/s (best of {repeats})  ratio {ratio.text()} "
+          f"per repeat (target >= 0.8; best over best {best_ratio:.3f}); CPU seconds "
+          f"{cpu_ratio.text()}; load average {load_before[0]:.2f} before, "
+          f"{load_after[0]:.2f} after")
+    return {"frames": count, "annotate_frames_per_s": round(count / best["annotate"], 1),
+            "floor_frames_per_s": round(count / best["floor"], 1),
+            "ratio": round(ratio.median, 3), "ratio_spread": ratio.to_json(),
+            "ratio_best_over_best": round(best_ratio, 3), "cpu_ratio": cpu_ratio.to_json(),
+            "loadavg_before": [round(x, 2) for x in load_before],
+            "loadavg_after": [round(x, 2) for x in load_after]}
 
 
 def _spin(rounds: int) -> int:
@@ -232,7 +269,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--demos", type=int, default=3, help="recorded demos per task")
     parser.add_argument("--image-size", type=int, default=84)
-    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--runs", type=int, default=3, help="repeats of (b)")
+    parser.add_argument("--repeats", type=int, default=5, help="repeats of (a)")
     parser.add_argument("--copies", type=int, default=24,
                         help="copies of the recorded demos that (a) and (b) annotate")
     args = parser.parse_args()
@@ -243,7 +281,7 @@ def main() -> None:
         # a run (the pool's start-up, the first Parquet write, the commits).
         many = copies(demos, root / "many", args.copies)
         measured = {
-            "throughput": throughput(many, root, args.runs),
+            "throughput": throughput(many, root, args.repeats),
             "workers": speedup(many, root, args.runs),
             "memory": memory(demos, root),
             "image_size": args.image_size,
