@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 from results_file import merge_results  # bench/ is on sys.path
-from spread import ratios
+from spread import QUICK_HELP, ratios
 
 from annotate.config import AnnotateConfig
 from annotate.pipeline import annotate
@@ -273,7 +273,10 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5, help="repeats of (a)")
     parser.add_argument("--copies", type=int, default=24,
                         help="copies of the recorded demos that (a) and (b) annotate")
+    parser.add_argument("--quick", action="store_true", help=QUICK_HELP)
     args = parser.parse_args()
+    if args.quick:
+        args.demos, args.image_size, args.runs, args.repeats, args.copies = 1, 32, 1, 1, 2
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         demos = record_set(root, args.demos, args.image_size)
@@ -287,7 +290,8 @@ def main() -> None:
             "image_size": args.image_size,
             "demos_per_task": args.demos,
         }
-    merge_results("annotate", measured)
+    if not args.quick:
+        merge_results("annotate", measured)
 
 
 if __name__ == "__main__":

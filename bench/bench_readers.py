@@ -28,6 +28,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from results_file import merge_results, update_results  # bench/ is on sys.path
 from rosbags.highlevel import AnyReader
+from spread import QUICK_HELP
 
 from annotate.readers import ReadOptions, get_reader
 from annotate.readers.detect import iter_inputs
@@ -175,7 +176,10 @@ def main() -> None:
         help=f"comma-separated subset of {','.join(FORMATS)} (default: all, and the memory "
         "check); a subset updates only its formats' throughput in results.json",
     )
+    parser.add_argument("--quick", action="store_true", help=QUICK_HELP)
     args = parser.parse_args()
+    if args.quick:
+        args.demos, args.image_size, args.runs = 1, 32, 1
     unknown = sorted(set(args.formats) - set(FORMATS))
     if unknown or not args.formats:
         parser.error(f"--formats: unknown {unknown}, choose from {','.join(FORMATS)}")
@@ -185,6 +189,8 @@ def main() -> None:
         measured = throughput(root, args.runs, args.formats)
         full = set(args.formats) == set(FORMATS)
         memory_mb = memory(root, args.demos) if full else None
+    if args.quick:
+        return
     if full:
         merge_results("readers", {
             "throughput": measured,

@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 from results_file import merge_results  # bench/ is on sys.path
+from spread import QUICK_HELP
 
 from annotate.readers import ReadOptions, get_reader
 from annotate.segment import SegmentConfig, segment
@@ -270,7 +271,10 @@ def main() -> None:
     parser.add_argument("--sequences", action="store_true",
                         help="also annotate both sets (stub grounder): skill sequences")
     parser.add_argument("--no-save", action="store_true", help="print only")
+    parser.add_argument("--quick", action="store_true", help=QUICK_HELP)
     args = parser.parse_args()
+    if args.quick:
+        args.tasks, args.per_task, args.no_save = "lift", 1, True
     tasks = [spec.id for spec in parse_task_list(args.tasks)]
     config = SegmentConfig()
     begin = time.perf_counter()

@@ -69,8 +69,7 @@ def test_every_bench_script_is_collected() -> None:
 def test_quick_mode_runs_to_the_end(
     script: str, quick_runs: dict[str, subprocess.CompletedProcess[str]]
 ) -> None:
-    if script not in quick_runs:
-        pytest.skip(f"bench/{script} has no --quick mode yet")
+    assert script in quick_runs, f"bench/{script} has no --quick mode"
     run = quick_runs[script]
     assert run.returncode == 0, f"bench/{script} --quick failed:\n{run.stderr[-3000:]}"
     assert run.stdout.strip(), f"bench/{script} --quick printed no figures"
