@@ -384,8 +384,9 @@ class AfterStage:
 def stage_callback(
     episodes: int, workers: int = 1, exec_steps: int | None = None, device: str = "cpu"
 ) -> AfterStage:
-    """What `sce-train --eval-episodes N --eval-workers W` calls after every stage (the
-    episodes of earlier stages are reused, so the whole run costs one evaluation per stage)."""
+    """The after-stage hook of `sce-train-eval --eval-episodes N --eval-workers W train ...`
+    (`evaluate.train_eval`; the episodes of earlier stages are reused, so the whole run costs
+    one evaluation per stage)."""
     return AfterStage(
         EvalSettings(episodes=episodes, workers=workers, exec_steps=exec_steps, device=device)
     )

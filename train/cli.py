@@ -5,6 +5,10 @@ interrupted one; `--continue RUN_DIR` trains the tasks appended to the shards si
 ended; `--work-dir W` trains in a folder of W named by the inputs and moves the finished run to
 `--out`, so that an interrupted run continues even after `--out` was deleted (DVC's stage). Under
 `torchrun --nproc-per-node N` the same command trains data-parallel.
+
+The trainer evaluates nothing itself (it never imports `evaluate/` or the simulator): a program
+that adds `main` to a Typer app of its own can hand it an after-stage hook as the click context
+object, which `evaluate.train_eval` (`sce-train-eval`) does to evaluate every stage in closed loop.
 """
 
 from __future__ import annotations
@@ -19,14 +23,23 @@ import typer
 from contract.run_dir import RunDir
 from train.config import METHODS, load_config, override
 from train.errors import TrainError
-from train.trainer import TrainRequest, train
+from train.trainer import StageCallback, TrainRequest, train
 from train.work_dir import fingerprint, publish, work_folder
 
 app = typer.Typer(add_completion=False, help=__doc__, no_args_is_help=True)
 
 
+def after_stage_hook(ctx: typer.Context) -> StageCallback | None:
+    """The after-stage hook a wrapping app put into the context object (None for sce-train)."""
+    hook = ctx.obj
+    if hook is not None and not callable(hook):
+        raise TrainError(f"the context object must be an after-stage hook, got {hook!r}")
+    return hook
+
+
 @app.command()
 def main(
+    ctx: typer.Context,
     shards: Annotated[Path, typer.Option(help="Shards folder written by sce-annotate.")],
     out: Annotated[
         Path | None,
@@ -104,12 +117,6 @@ def main(
             "stream."
         ),
     ] = None,
-    eval_episodes: Annotated[
-        int, typer.Option(help="Closed-loop episodes per seen task after every stage (0: none).")
-    ] = 0,
-    eval_workers: Annotated[
-        int, typer.Option(help="Processes for the closed-loop evaluation.")
-    ] = 1,
     device: Annotated[
         str | None, typer.Option(help="auto (GPU when present), cpu or cuda.")
     ] = None,
@@ -159,11 +166,7 @@ def main(
             work, resume = work_folder(work_dir, target, key)
             if resume:
                 typer.echo(f"sce-train: continuing the interrupted run in {work}", err=True)
-        after = None
-        if eval_episodes > 0:
-            from evaluate.stage_eval import stage_callback
-
-            after = stage_callback(eval_episodes, eval_workers)
+        after = after_stage_hook(ctx)
         run = train(
             TrainRequest(
                 shards=shards,

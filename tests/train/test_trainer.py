@@ -241,19 +241,6 @@ def test_tasks_flag_orders_the_stages(shards: Path, tmp_path: Path) -> None:
         ("stack",), ("pick-place-can",), ("lift",)]
 
 
-def test_eval_episodes_evaluates_in_closed_loop_after_every_stage(
-    shards: Path, tmp_path: Path
-) -> None:
-    base = tiny_cli_args(shards, tmp_path, steps=2)
-    result = run_kill_driver(
-        *base, "--tasks", "lift,stack", "--eval-episodes", "1", "--out", tmp_path / "run"
-    )
-    assert result.returncode == 0, result.stderr[-2000:]
-    assert "stage 1 closed-loop success" in result.stdout
-    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
-    assert len(metrics["R"]) == 2 and metrics["complete"]
-
-
 @pytest.mark.parametrize("trainable", ["adapters", "adapters+language", "all"])
 def test_what_trains_after_the_first_stage(trainable: str, shards: Path, tmp_path: Path) -> None:
     run = _run(shards, tmp_path / trainable, tiny_config("sce", steps=2, trainable=trainable))
