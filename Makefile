@@ -31,5 +31,8 @@ bench: setup
 		echo "== $$script: $$(( $$(date +%s) - start )) s"; \
 	done
 
+# ruff, then mypy: strict on contract/, normal elsewhere ([tool.mypy] in pyproject.toml). The
+# default suite runs the same mypy (tests/test_types.py), so CI checks the types too.
 lint: setup
 	.venv/bin/ruff check .
+	.venv/bin/mypy

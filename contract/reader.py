@@ -105,7 +105,8 @@ def _row_group(parquet: pq.ParquetFile, row_start: int, path: Path) -> int:
 
 def _fixed(table: pa.Table, name: str) -> np.ndarray:
     array = table.column(name).combine_chunks()
-    values = array.values.to_numpy(zero_copy_only=False).astype(np.float32)
+    # pyarrow is untyped (Any): the annotation is what the column holds
+    values: np.ndarray = array.values.to_numpy(zero_copy_only=False).astype(np.float32)
     return values.reshape(len(array), array.type.list_size)
 
 

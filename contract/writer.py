@@ -52,11 +52,13 @@ class EpisodeRows:
 
     def segment_start(self) -> np.ndarray:
         """int64 (T,): the first frame of every frame's segment."""
-        return np.array([s for s, _, _ in self.segments], dtype=np.int64)[self.segment_index()]
+        starts = np.array([s for s, _, _ in self.segments], dtype=np.int64)
+        return np.take(starts, self.segment_index())
 
     def segment_end(self) -> np.ndarray:
         """int64 (T,): one past the last frame of every frame's segment."""
-        return np.array([e for _, e, _ in self.segments], dtype=np.int64)[self.segment_index()]
+        ends = np.array([e for _, e, _ in self.segments], dtype=np.int64)
+        return np.take(ends, self.segment_index())
 
     def boundary(self) -> list[str]:
         """Why every frame's segment starts ("start", "gripper", "motion")."""
@@ -64,7 +66,8 @@ class EpisodeRows:
 
     def skill_id(self) -> np.ndarray:
         """int64 (T,): every frame's skill id."""
-        return np.array([sid for sid, _ in self.skills], dtype=np.int64)[self.segment_index()]
+        ids = np.array([sid for sid, _ in self.skills], dtype=np.int64)
+        return np.take(ids, self.segment_index())
 
     def skill(self) -> list[str]:
         """Every frame's skill name."""
@@ -109,7 +112,7 @@ def write_part(path: Path, episodes: Sequence[EpisodeRows], target: pa.Schema) -
     with atomic.atomic_path(path) as tmp, pq.ParquetWriter(
         tmp,
         target,
-        compression=compression,  # type: ignore[arg-type]
+        compression=compression,
         use_dictionary=list(REPEATED_STRINGS),
     ) as writer:
         for episode in episodes:

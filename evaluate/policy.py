@@ -98,7 +98,7 @@ def resolve_loader(spec: str) -> PolicyLoader:
         raise EvaluateError(f"{module_name} has no policy loader {attr!r}") from None
     if not callable(loader):
         raise EvaluateError(f"policy loader {spec!r} is not callable")
-    return loader  # type: ignore[no-any-return]
+    return loader
 
 
 @dataclass(frozen=True)

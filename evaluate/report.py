@@ -180,13 +180,13 @@ def format_differences(found: Sequence[Difference]) -> str:
     for (a, b), by_metric in pairs.items():
         cells = []
         for key, _ in COLUMNS:
-            d = by_metric.get(key)
-            if d is None:
+            cell = by_metric.get(key)
+            if cell is None:
                 cells.append(MISSING)
                 continue
-            mark = " *" if d.significant else ""
-            low, high = percent(d.interval.low), percent(d.interval.high)
-            cells.append(f"{percent(d.estimate)} [{low}, {high}]{mark}")
+            mark = " *" if cell.significant else ""
+            low, high = percent(cell.interval.low), percent(cell.interval.high)
+            cells.append(f"{percent(cell.estimate)} [{low}, {high}]{mark}")
         lines.append(f"| {a} − {b} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

@@ -35,7 +35,7 @@ class VideoWriter:
         if self._writer is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             height, width = frame_rgb.shape[:2]
-            fourcc = cv2.VideoWriter_fourcc(*"mp4v")
+            fourcc = cv2.VideoWriter.fourcc(*"mp4v")
             self._writer = cv2.VideoWriter(str(self._tmp), fourcc, self.fps, (width, height))
             if not self._writer.isOpened():
                 raise EvaluateError(f"OpenCV cannot write mp4 video {self._tmp}")

@@ -73,7 +73,8 @@ class Observation:
     @property
     def state(self) -> np.ndarray:
         """float32 (15,) laid out as `STATE_NAMES`, then the object state (20,) if observed."""
-        parts = [self.eef_pos, self.eef_quat, [self.gripper], self.joints]
+        gripper = np.array([self.gripper])
+        parts: list[np.ndarray] = [self.eef_pos, self.eef_quat, gripper, self.joints]
         if self.objects is not None:
             parts.append(self.objects)
         return np.concatenate(parts).astype(np.float32)

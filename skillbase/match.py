@@ -120,6 +120,7 @@ class Session:
         if not key:
             raise SkillBaseError(f"skill name {name!r} is empty after normalisation")
         matched_by: MatchedBy
+        skill_id: int | None
         score: float | None = None
         if key in self._by_name:
             skill_id, matched_by = self._by_name[key], "name"

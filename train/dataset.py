@@ -164,7 +164,7 @@ class StageBatches(Dataset[Batch]):
     def __len__(self) -> int:  # pragma: no cover - keys come from the sampler
         return 0
 
-    def __getitem__(self, key: BatchKey) -> Batch:  # type: ignore[override]
+    def __getitem__(self, key: BatchKey) -> Batch:
         s = self.samples
         rows = key.rows[key.positions]
         shifts = step_rng(self.seed, self.stage, key.step, "shift").integers(
@@ -222,8 +222,8 @@ def stage_loader(
     if workers == 0:
         return (dataset[k] for k in keys)
     loader = DataLoader(
-        dataset,  # type: ignore[arg-type]
-        sampler=list(keys),  # type: ignore[arg-type]
+        dataset,
+        sampler=list(keys),
         batch_size=None,
         num_workers=workers,
         collate_fn=_identity,

@@ -181,7 +181,8 @@ def _trainable(policy: SCEPolicy, config: TrainConfig, stage: int) -> list[Param
     trunk_scale = optim.trunk_lr_scale if later else 1.0
     if trunk_scale == 0:
         freeze_trunk = True
-    head_params, trunk_params = [], []
+    head_params: list[torch.nn.Parameter] = []
+    trunk_params: list[torch.nn.Parameter] = []
     for param in policy.parameters():
         is_head = id(param) in heads
         param.requires_grad_(is_head or not freeze_trunk)

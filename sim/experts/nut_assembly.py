@@ -68,6 +68,11 @@ def _wrap(angle: float, period: float = 2 * np.pi) -> float:
 
 
 class NutAssemblyExpert(ScriptedExpert):
+    # set once the nut is held (`_carry_rot` unwraps its yaw from there)
+    nut_yaw: float
+    last_nut_yaw: float
+    nut_target: float
+
     def __init__(self, nut: str) -> None:
         self.nut = nut
 

@@ -50,6 +50,8 @@ class LiberoEnv(SimEnv):
     inside LIBERO's wrapper (`wrapper`), so experts read object and fixture poses from it.
     """
 
+    task: LiberoTaskSpec
+
     def __init__(
         self,
         task: LiberoTaskSpec,

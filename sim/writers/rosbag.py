@@ -10,7 +10,7 @@ import sqlite3
 from collections import Counter
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import cv2
 import numpy as np
@@ -42,7 +42,7 @@ _STORAGE = {"sqlite3": rosbag2.StoragePlugin.SQLITE3, "mcap": rosbag2.StoragePlu
 
 # rosbag2 metadata v8 stores QoS profiles as a YAML string, the form Humble-era rosbag2 parses;
 # v9 (Jazzy) nests them as a list.
-_ROSBAG2_VERSION = 8
+_ROSBAG2_VERSION: Literal[8] = 8
 # Every rosbag2 folder has it: an existing folder with it may be replaced by a new bag.
 _ROSBAG2_MARKER = "metadata.yaml"
 
@@ -68,7 +68,9 @@ def to_rosbags(typestore: Typestore, msgtype: str, fields: Fields) -> object:
     a type (e.g. Header with `seq`) as well as the ROS 2 one.
     """
     kwargs: dict[str, Any] = {}
-    for name, (nodetype, arg) in typestore.fielddefs[msgtype][1]:
+    # rosbags types a field as a union tagged by its node type, which mypy cannot narrow by tag
+    fielddefs: Any = typestore.fielddefs[msgtype][1]
+    for name, (nodetype, arg) in fielddefs:
         value = fields.get(name)
         if nodetype == Nodetype.NAME:
             kwargs[name] = to_rosbags(typestore, arg, value or {})

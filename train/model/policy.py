@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import cast
 
 import torch
 from torch import nn
@@ -111,13 +112,13 @@ class SCEPolicy(nn.Module):
             assert self.skill_head is not None
             new += self.skill_head.grow(skills)
             for adapter in self.adapters:
-                new += adapter.grow(skills)
+                new += cast(DETE, adapter).grow(skills)  # a ModuleList yields plain Modules
             self.spec = dataclasses.replace(
                 self.spec, skill_chunks=(*self.spec.skill_chunks, skills)
             )
         if self.spec.adapter == "task-moe" and tasks > 0:
             for adapter in self.adapters:
-                new += adapter.grow(tasks)
+                new += cast(TaskExperts, adapter).grow(tasks)
             self.spec = dataclasses.replace(self.spec, task_chunks=(*self.spec.task_chunks, tasks))
         return new
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 
 import numpy as np
 
@@ -102,7 +103,7 @@ _PICK_PLACE: dict[str, PickPlace] = {
 }
 
 _FACTORIES: dict[str, Callable[[], Expert]] = {
-    task: (lambda spec=spec: PickPlaceExpert(spec)) for task, spec in _PICK_PLACE.items()
+    task: partial(PickPlaceExpert, spec) for task, spec in _PICK_PLACE.items()
 }
 _FACTORIES["libero-goal.turn-on-the-stove"] = StoveKnobExpert
 _FACTORIES["libero-goal.open-the-top-drawer-and-put-the-bowl-inside"] = lambda: ExpertChain(

@@ -107,7 +107,7 @@ class DrawerExpert(ScriptedExpert):
             # grip site and would sweep the bowl or the plate off the table on a straight path.
             target = grip + STANDOFF * OUT
             above = target + [0.0, 0.0, ABOVE]
-            self.over = self.over or np.linalg.norm((above - eef)[:2]) < 2 * REACHED
+            self.over = self.over or bool(np.linalg.norm((above - eef)[:2]) < 2 * REACHED)
             aligned = np.abs(turn).max() < ALIGNED
             if (np.linalg.norm(target - eef) < REACHED and aligned) or m.steps >= APPROACH_STEPS:
                 m.go("descend")
@@ -136,7 +136,7 @@ class DrawerExpert(ScriptedExpert):
                 self.waypoint = eef + RETREAT * OUT + [0.0, 0.0, RISE]
             return np.zeros(3), OPEN, turn
         # Back out, then turn back to the start orientation for whatever comes next.
-        self.backed_out = self.backed_out or np.linalg.norm(self.waypoint - eef) < REACHED
+        self.backed_out = self.backed_out or bool(np.linalg.norm(self.waypoint - eef) < REACHED)
         if self.backed_out:
             back = orient(obs.eef_quat, self.start_rot)
             self.retreated = self.retreated or np.abs(back).max() < ALIGNED

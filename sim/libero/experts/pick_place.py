@@ -86,7 +86,7 @@ class PickPlaceExpert(ScriptedExpert):
         if m.phase == "approach":
             target = grasp_point + [0.0, 0.0, HOVER]
             if self.spec.approach_high and not self.over:
-                self.over = np.linalg.norm((target - eef)[:2]) < REACHED
+                self.over = bool(np.linalg.norm((target - eef)[:2]) < REACHED)
                 if self.approach_z is None:
                     self.approach_z = max(eef[2], target[2])
                 return servo(eef, np.array([*target[:2], self.approach_z])), OPEN, None
@@ -133,5 +133,5 @@ class PickPlaceExpert(ScriptedExpert):
                 m.go("retreat")
                 self.waypoint = eef + [0.0, 0.0, RETREAT]
             return np.zeros(3), OPEN, None
-        self.retreated = self.retreated or np.linalg.norm(self.waypoint - eef) < REACHED
+        self.retreated = self.retreated or bool(np.linalg.norm(self.waypoint - eef) < REACHED)
         return servo(eef, self.waypoint), OPEN, None
