@@ -19,11 +19,15 @@ VERSION = 1
 
 
 def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
+    """Write `payload` (tensors and plain data) atomically, tagged with this format's name and
+    version so that `load_checkpoint` can tell it from any other file."""
     with atomic.atomic_path(path) as tmp, open(tmp, "wb") as handle:
         torch.save({"format": FORMAT, "version": VERSION, **payload}, handle)
 
 
 def load_checkpoint(path: Path, device: str | torch.device = "cpu") -> dict[str, Any]:
+    """Read a checkpoint with `weights_only=True` onto `device`; a missing, damaged or foreign
+    file is a `TrainError`."""
     try:
         data = torch.load(path, map_location=device, weights_only=True)
     except FileNotFoundError as exc:

@@ -27,6 +27,8 @@ from train.registry import Registry
 
 
 def step_rng(seed: int, stage: int, step: int, purpose: str) -> np.random.Generator:
+    """The random generator of one (seed, stage, step, purpose): what makes every batch and
+    augmentation reproducible after a resume, independent of what ran before."""
     digest = hashlib.sha256(f"{seed}/{stage}/{step}/{purpose}".encode()).digest()
     return np.random.default_rng(int.from_bytes(digest[:8], "little"))
 
@@ -192,6 +194,8 @@ def batch_keys(
     rank: int,
     world: int,
 ) -> Iterator[BatchKey]:
+    """The batches of steps [start, stop) of a stage: `batch_size` rows drawn from (seed, stage,
+    step), of which this rank takes every `world`-th position."""
     positions = np.arange(rank, batch_size, world)
     for step in range(start, stop):
         rows = step_rng(seed, stage, step, "rows").integers(0, samples, size=batch_size)

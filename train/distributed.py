@@ -15,20 +15,25 @@ import torch.distributed as dist
 
 @dataclass(frozen=True)
 class DistContext:
+    """This process's place in a (possibly single-process) data-parallel run."""
+
     rank: int
     world: int
     device: torch.device
 
     @property
     def main(self) -> bool:
+        """Rank 0: the process that writes the run directory."""
         return self.rank == 0
 
     def barrier(self) -> None:
+        """Wait for every rank (a no-op in a single process)."""
         if self.world > 1:
             dist.barrier()
 
 
 def pick_device(preference: str, local_rank: int) -> torch.device:
+    """`auto` (this rank's GPU when there is one, else the CPU), `cuda` or any torch device."""
     if preference == "auto":
         return torch.device(f"cuda:{local_rank}" if torch.cuda.is_available() else "cpu")
     if preference == "cuda":
@@ -37,6 +42,8 @@ def pick_device(preference: str, local_rank: int) -> torch.device:
 
 
 def init_distributed(preference: str) -> DistContext:
+    """Join the process group that torchrun's environment describes (nccl on GPUs, gloo on
+    CPUs); without torchrun a single-process context."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
     rank = int(os.environ.get("RANK", "0"))
     local_rank = int(os.environ.get("LOCAL_RANK", "0"))
@@ -50,5 +57,6 @@ def init_distributed(preference: str) -> DistContext:
 
 
 def shutdown(context: DistContext) -> None:
+    """Leave the process group `init_distributed` joined, if any."""
     if context.world > 1 and dist.is_initialized():
         dist.destroy_process_group()

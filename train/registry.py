@@ -12,6 +12,9 @@ from train.errors import TrainError
 
 @dataclass
 class Registry:
+    """Keys (skills or tasks) numbered in the order first seen; a number never changes, so an
+    expert grown for a key keeps its index across stages."""
+
     keys: list[str] = field(default_factory=list)
     _positions: dict[str, int] = field(default_factory=dict, repr=False, compare=False)
 
@@ -31,10 +34,12 @@ class Registry:
         return len(self.keys) - before
 
     def index(self, key: str) -> int:
+        """The number of a registered key (a `TrainError` for an unknown one)."""
         try:
             return self._positions[key]
         except KeyError as exc:
             raise TrainError(f"{key!r} was never registered (data from a later stage?)") from exc
 
     def get(self, key: str) -> int | None:
+        """The number of a key, or None when it was never registered."""
         return self._positions.get(key)

@@ -141,6 +141,7 @@ def _payload(state: RunState, stage: int, index: Shards | None) -> dict[str, Any
 
 
 def restore_state(data: dict[str, Any], device: torch.device) -> RunState:
+    """The policy, registries and normaliser a checkpoint holds, ready for the next stage."""
     policy = SCEPolicy(PolicySpec.from_json(data["spec"])).to(device)
     policy.load_state_dict(data["model"])
     normalizer = Normalizer.from_json(data["normalizer"]) if data.get("normalizer") else None

@@ -23,6 +23,8 @@ def time_embedding(t: torch.Tensor, dim: int) -> torch.Tensor:
 
 
 class Block(nn.Module):
+    """A pre-norm transformer block: self-attention, then an MLP, each with a residual."""
+
     def __init__(self, dim: int, heads: int) -> None:
         super().__init__()
         self.norm1 = nn.LayerNorm(dim)

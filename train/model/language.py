@@ -19,6 +19,7 @@ MAX_WORDS = 16
 
 
 def word_bucket(word: str) -> int:
+    """The embedding bucket of a word (a stable hash modulo the bucket count)."""
     # A stable hash (Python's hash() is salted per process, which would break resume and DDP).
     return (
         int.from_bytes(hashlib.blake2b(word.encode(), digest_size=4).digest(), "little") % BUCKETS
@@ -26,6 +27,8 @@ def word_bucket(word: str) -> int:
 
 
 def tokenize(instruction: str) -> list[int]:
+    """An instruction's word buckets (lower-cased, punctuation split off, at most MAX_WORDS;
+    [0] for an empty one)."""
     words = instruction.lower().replace(",", " ").replace(".", " ").split()
     return [word_bucket(w) for w in words[:MAX_WORDS]] or [0]
 

@@ -60,6 +60,10 @@ class Features:
 
 
 class SCEPolicy(nn.Module):
+    """The policy of every method: camera CNNs, language encoder and state projection give the
+    condition c; a flow-matching decoder predicts the action chunk, with DETE or task experts
+    as adapters when `spec` asks for them (`grow` adds experts and keeps every old weight)."""
+
     def __init__(self, spec: PolicySpec) -> None:
         super().__init__()
         self.spec = spec

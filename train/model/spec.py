@@ -16,6 +16,9 @@ from train.methods import AdapterKind
 
 @dataclass(frozen=True)
 class PolicySpec:
+    """Everything that fixes a policy's architecture: the inputs it reads, the model sizes, the
+    adapter kind and its growth history; stored in every checkpoint to rebuild it."""
+
     cameras: tuple[str, ...]
     image_size: int
     state_dim: int

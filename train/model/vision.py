@@ -33,6 +33,8 @@ def _block(cin: int, cout: int, stride: int) -> nn.Sequential:
 
 
 class CameraCNN(nn.Module):
+    """The convolutional encoder of one camera, ending in spatial-softmax keypoints."""
+
     def __init__(self, channels: int) -> None:
         super().__init__()
         self.net = nn.Sequential(
