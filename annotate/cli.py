@@ -21,7 +21,7 @@ from annotate.pipeline import RunSummary
 from annotate.readers import get_reader
 from annotate.readers.base import Inspection, Reader, ReadOptions
 from annotate.readers.detect import FORMATS, detect, iter_inputs
-from annotate.topic_map import load_topic_map
+from annotate.readers.topic_map import load_topic_map
 from contract import atomic
 from skillbase import SkillBaseError
 

@@ -1,4 +1,8 @@
-"""Readers: every recording format into the canonical demo, chosen by format name."""
+"""Readers: every recording format into the canonical demo, chosen by format name.
+
+One subpackage a family of formats (`hdf5`, `ros` for MCAP and bags, `lerobot`); the helpers
+more than one family uses (`topic_map`, `sync`, `gripper`, `video`) sit beside them.
+"""
 
 from __future__ import annotations
 
@@ -7,8 +11,7 @@ from annotate.readers.base import Inspection, Reader, ReadOptions, StreamInfo
 from annotate.readers.detect import FORMATS, detect, iter_inputs
 from annotate.readers.hdf5 import Hdf5Reader
 from annotate.readers.lerobot import LeRobotReader
-from annotate.readers.mcap import McapReader
-from annotate.readers.rosbag import RosbagReader
+from annotate.readers.ros import McapReader, RosbagReader
 
 
 def get_reader(fmt: str) -> Reader:

@@ -17,7 +17,7 @@ from annotate.cli import app
 from sim import make_env
 from sim.record import record_episode
 from sim.writers import WriterOptions, output_name, write_episode
-from tests.annotate.readers import lerobot_fixtures
+from tests.annotate.readers.lerobot import fixtures as lerobot_fixtures
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 CUTS = 20

@@ -13,8 +13,8 @@ from annotate.derive import POSITION_SCALE_M, derive_actions
 from annotate.errors import BadInputError
 from annotate.pipeline import annotate
 from annotate.readers.base import ReadOptions
-from annotate.readers.mcap import McapReader
-from tests.annotate.readers import ros_fixtures as fx
+from annotate.readers.ros.mcap import McapReader
+from tests.annotate.readers.ros import fixtures as fx
 
 ACTION = "/robot/action"
 

@@ -25,9 +25,9 @@ from annotate.prepare import demo_shape
 from annotate.readers import get_reader
 from annotate.readers.base import EpisodeShape, ReadOptions
 from contract.layout import Layout, state_names
-from tests.annotate.readers import lerobot_fixtures
-from tests.annotate.readers import ros_fixtures as fx
-from tests.annotate.readers.test_hdf5 import write_robomimic
+from tests.annotate.readers.hdf5.test_hdf5 import write_robomimic
+from tests.annotate.readers.lerobot import fixtures as lerobot_fixtures
+from tests.annotate.readers.ros import fixtures as fx
 
 Messages = list[Any]
 ACTION, JOINTS = fx.topics.ACTION_TOPIC, fx.topics.JOINT_STATES_TOPIC

@@ -757,7 +757,7 @@ def test_a_killed_run_names_resume_and_abandon_and_abandon_starts_over(
 def test_sync_warnings_reach_the_summary_and_the_manifest(tmp_path: Path) -> None:
     """An MCAP whose pose stream repeats a header stamp and goes back in time once: the
     summary counts the warnings per input, the manifest holds them in full."""
-    from tests.annotate.readers import ros_fixtures as fx
+    from tests.annotate.readers.ros import fixtures as fx
 
     pose, base = "/robot/eef_pose", fx.topics.BASE_TIME_NS
     messages = fx.edit(fx.stream(), pose, [5], lambda m: fx.restamp(m, base + 6 * 50_000_000))
@@ -787,7 +787,7 @@ def _hdf5_with_odd_stamps(demos: Path) -> Path:
 
 def _lerobot_with_odd_stamps(demos: Path) -> Path:
     """A LeRobot v2.1 dataset whose episode 1 repeats a stamp after a later one."""
-    from tests.annotate.readers import lerobot_fixtures as lf
+    from tests.annotate.readers.lerobot import fixtures as lf
 
     return lf.build(demos / "dataset", "v2.1", damage=lf.Damage(backwards_time=1)).root
 
@@ -819,7 +819,7 @@ def test_a_folder_mixing_layouts_fails_early_skips_or_shares_the_eef_layout(
     """A real HDF5 teleoperation demo (no cameras, no joints) beside a recorded MCAP (two
     cameras, seven joints): the plain run names the ways on and blocks nothing; --skip-bad
     leaves the MCAP out; --state eef annotates both into one layout."""
-    from tests.annotate.readers import ros_fixtures as fx
+    from tests.annotate.readers.ros import fixtures as fx
 
     demos = tmp_path / "demos"
     demos.mkdir()

@@ -19,7 +19,7 @@ pytest.importorskip(
 from typer.testing import CliRunner
 
 from annotate.readers.base import ReadOptions
-from annotate.readers.hdf5 import Hdf5Reader
+from annotate.readers.hdf5.reader import Hdf5Reader
 from sim import SimError
 from sim.cli import app
 from sim.libero import get_libero_task

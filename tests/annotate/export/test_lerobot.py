@@ -15,7 +15,7 @@ from annotate.cli import app
 from annotate.export import ExportConfig, ExportError, export_lerobot, format_report, read_skills
 from annotate.export import writer as writer_module
 from annotate.readers.base import ReadOptions
-from annotate.readers.lerobot import LeRobotReader
+from annotate.readers.lerobot.reader import LeRobotReader
 from tests.annotate.export.shard_fixtures import FPS, PLANS, TASKS, Shards, write_shards
 
 # Our reader would rescale the gripper to the dataset's observed range; the shards' opening is

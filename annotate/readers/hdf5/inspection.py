@@ -13,7 +13,7 @@ import h5py
 import numpy as np
 
 from annotate.readers.base import EpisodeShape, Inspection, ReadOptions, StreamInfo
-from annotate.readers.hdf5_layouts import (
+from annotate.readers.hdf5.layouts import (
     OBJECT,
     TIMESTAMPS,
     Field,
@@ -25,7 +25,7 @@ from annotate.readers.hdf5_layouts import (
     open_demo_file,
     select_demos,
 )
-from annotate.readers.hdf5_meta import NO_INSTRUCTION, FileInfo, file_info, image_convention
+from annotate.readers.hdf5.meta import NO_INSTRUCTION, FileInfo, file_info, image_convention
 
 # The roles a demo cannot do without (names as in the topic map's REQUIRED_ROLES).
 REQUIRED = ("eef_pose", "gripper", "action")

@@ -13,9 +13,9 @@ import pytest
 from annotate.demo import Demo
 from annotate.errors import BadInputError
 from annotate.readers.base import ReadOptions
-from annotate.readers.mcap import McapReader
-from annotate.readers.rosbag import RosbagReader
-from tests.annotate.readers import ros_fixtures as fx
+from annotate.readers.ros.mcap import McapReader
+from annotate.readers.ros.rosbag import RosbagReader
+from tests.annotate.readers.ros import fixtures as fx
 
 ROSBAG1 = RosbagReader("rosbag1")
 ROSBAG2 = RosbagReader("rosbag2")

@@ -35,7 +35,7 @@ from sim.writers.ros_messages import RosMessage, episode_messages
 from sim.writers.rosbag import to_rosbags
 
 SEED = 0
-DATA = Path(__file__).resolve().parents[2] / "data"
+DATA = Path(__file__).resolve().parents[3] / "data"
 CAMERAS = ("agentview", "eye_in_hand")
 AGENTVIEW = "/camera/agentview/image_raw"
 EYE_IN_HAND = "/camera/eye_in_hand/image_raw"

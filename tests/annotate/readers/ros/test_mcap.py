@@ -15,11 +15,11 @@ from annotate.demo import Demo
 from annotate.errors import BadInputError
 from annotate.readers import get_reader
 from annotate.readers.base import ReadOptions
-from annotate.readers.mcap import McapReader
+from annotate.readers.ros.mcap import McapReader
 from sim import make_env
 from sim.record import record_episode
 from sim.writers import WriterOptions, write_episode
-from tests.annotate.readers import ros_fixtures as fx
+from tests.annotate.readers.ros import fixtures as fx
 
 READER = McapReader()
 POSE = "/robot/eef_pose"

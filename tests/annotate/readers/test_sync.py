@@ -1,11 +1,12 @@
-"""annotate.sync on hand-made stamps: as-of sampling, staleness drops, duplicates, order, clocks."""
+"""annotate.readers.sync on hand-made stamps: as-of sampling, staleness drops, duplicates,
+order, clocks."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from annotate.sync import Stream, align, as_of, clean_stamps, rate_reference
+from annotate.readers.sync import Stream, align, as_of, clean_stamps, rate_reference
 
 
 def stream(name: str, times: list[float], required: bool = True) -> Stream:

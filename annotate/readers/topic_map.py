@@ -30,7 +30,7 @@ from typing import Any
 import yaml
 
 from annotate.errors import AnnotateError
-from annotate.gripper import GripperSpec
+from annotate.readers.gripper import GripperSpec
 
 ROLES = ("cameras", "eef_pose", "joints", "gripper", "action", "instruction", "task")
 REQUIRED_ROLES = ("eef_pose", "gripper", "action")

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from annotate.gripper import GripperSpec
-from annotate.readers.lerobot_meta import NUMERIC, Meta, bad, dim_names, width
-from annotate.topic_map import REQUIRED_ROLES, RoleMap, TopicMap
+from annotate.readers.gripper import GripperSpec
+from annotate.readers.lerobot.meta import NUMERIC, Meta, bad, dim_names, width
+from annotate.readers.topic_map import REQUIRED_ROLES, RoleMap, TopicMap
 
 CAMERA_PREFIXES = ("observation.images.", "observation.image.", "observation.")
 POS_WORDS = {"pos", "position", "eef", "ee", "tcp", "xyz", "cartesian", "translation"}

@@ -36,9 +36,9 @@ except ImportError:
 from annotate.demo import Demo, Source, file_sha256
 from annotate.errors import BadInputError
 from annotate.readers.base import EpisodeShape, Inspection, ReadOptions
-from annotate.readers.ros_demo import TopicMessages, build_demo, episode_shape
-from annotate.readers.ros_messages import Kind, canonical_type, joint_state, stamp_ns
-from annotate.readers.ros_roles import (
+from annotate.readers.ros.demo import TopicMessages, build_demo, episode_shape
+from annotate.readers.ros.messages import Kind, canonical_type, joint_state, stamp_ns
+from annotate.readers.ros.roles import (
     TopicInfo,
     assign_roles,
     candidate_topics,
@@ -48,7 +48,7 @@ from annotate.readers.ros_roles import (
     settle_roles,
     stream_info,
 )
-from annotate.topic_map import TopicMap, load_topic_map
+from annotate.readers.topic_map import TopicMap, load_topic_map
 
 BagFormat = Literal["rosbag1", "rosbag2"]
 ROSBAG1_MAGIC = b"#ROSBAG V2.0\n"

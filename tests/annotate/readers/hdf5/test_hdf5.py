@@ -18,8 +18,8 @@ import pytest
 from annotate.demo import Demo, file_sha256
 from annotate.errors import BadInputError
 from annotate.readers.base import Inspection, ReadOptions
-from annotate.readers.hdf5 import Hdf5Reader
-from annotate.readers.hdf5_meta import NO_INSTRUCTION, libero_language
+from annotate.readers.hdf5.meta import NO_INSTRUCTION, libero_language
+from annotate.readers.hdf5.reader import Hdf5Reader
 from annotate.rotation import axis_angle_to_quat, quat_to_axis_angle
 from sim import make_env
 from sim.episode import RecordedEpisode
@@ -28,7 +28,7 @@ from sim.writers import WriterOptions, write_episode
 
 READER = Hdf5Reader()
 OPTIONS = ReadOptions()
-REAL = Path(__file__).resolve().parents[2] / "data" / "robosuite-human"
+REAL = Path(__file__).resolve().parents[3] / "data" / "robosuite-human"
 RS101 = REAL / "rs101_panda_lift.hdf5"  # 1 demo, timestamps from 0.052 s
 RS141 = REAL / "rs141_panda_lift.hdf5"  # 3 demos, timestamps from 0 s
 

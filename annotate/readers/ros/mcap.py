@@ -38,9 +38,9 @@ from mcap_ros2.decoder import DecoderFactory
 from annotate.demo import Demo, Source, file_sha256
 from annotate.errors import BadInputError
 from annotate.readers.base import EpisodeShape, Inspection, ReadOptions
-from annotate.readers.ros_demo import TopicMessages, build_demo, episode_shape
-from annotate.readers.ros_messages import Kind, joint_state, stamp_ns
-from annotate.readers.ros_roles import (
+from annotate.readers.ros.demo import TopicMessages, build_demo, episode_shape
+from annotate.readers.ros.messages import Kind, joint_state, stamp_ns
+from annotate.readers.ros.roles import (
     Roles,
     TopicInfo,
     assign_roles,
@@ -51,7 +51,7 @@ from annotate.readers.ros_roles import (
     settle_roles,
     stream_info,
 )
-from annotate.topic_map import TopicMap, load_topic_map
+from annotate.readers.topic_map import TopicMap, load_topic_map
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 # What mcap, its decompressors and decoders raise on damaged input (zstd's own error class,

@@ -1,4 +1,4 @@
-"""The LeRobot reader on real v2.1 and v3.0 datasets written by `lerobot_fixtures`."""
+"""The LeRobot reader on real v2.1 and v3.0 datasets written by `fixtures`."""
 
 from __future__ import annotations
 
@@ -17,9 +17,9 @@ import pytest
 from annotate.demo import Demo
 from annotate.errors import BadInputError
 from annotate.readers.base import ReadOptions
-from annotate.readers.lerobot import LeRobotReader, RowCursor
-from annotate.readers.lerobot_roles import rpy_to_quat
-from tests.annotate.readers.lerobot_fixtures import (
+from annotate.readers.lerobot.reader import LeRobotReader, RowCursor
+from annotate.readers.lerobot.roles import rpy_to_quat
+from tests.annotate.readers.lerobot.fixtures import (
     GRIPPER_OPEN,
     Built,
     Damage,
@@ -27,7 +27,7 @@ from tests.annotate.readers.lerobot_fixtures import (
     read_pattern,
 )
 
-REPO = Path(__file__).resolve().parents[3]
+REPO = Path(__file__).resolve().parents[4]
 READER = LeRobotReader()
 
 VARIANTS = [
@@ -315,7 +315,7 @@ MEASURE = """
 import json, os, sys, tracemalloc
 import pyarrow as pa, pyarrow.parquet as pq
 from annotate.readers.base import ReadOptions
-from annotate.readers.lerobot import LeRobotReader
+from annotate.readers.lerobot.reader import LeRobotReader
 
 pools = []  # a pool must outlive every buffer it handed out: keep them all
 

@@ -12,10 +12,10 @@ import pytest
 
 from annotate.demo import Source
 from annotate.errors import BadInputError
-from annotate.gripper import KNOWN_GAPS
 from annotate.readers.base import ReadOptions
-from annotate.readers.ros_demo import TopicMessages, build_demo, task_from_stem
-from annotate.readers.ros_messages import (
+from annotate.readers.gripper import KNOWN_GAPS
+from annotate.readers.ros.demo import TopicMessages, build_demo, task_from_stem
+from annotate.readers.ros.messages import (
     Kind,
     MessageError,
     canonical_type,
@@ -25,7 +25,7 @@ from annotate.readers.ros_messages import (
     to_pose,
     to_vector,
 )
-from annotate.readers.ros_roles import (
+from annotate.readers.ros.roles import (
     TopicInfo,
     assign_roles,
     camera_name,
@@ -33,7 +33,7 @@ from annotate.readers.ros_roles import (
     read_topics,
     settle_roles,
 )
-from annotate.topic_map import TopicMap, parse_topic_map
+from annotate.readers.topic_map import TopicMap, parse_topic_map
 
 RNG = np.random.default_rng(0)
 RGB = RNG.integers(0, 256, (4, 5, 3), dtype=np.uint8)

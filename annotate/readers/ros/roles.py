@@ -24,10 +24,10 @@ from dataclasses import dataclass, field
 from typing import TypeVar
 
 from annotate.errors import BadInputError
-from annotate.gripper import KNOWN_GAPS, GripperSpec
 from annotate.readers.base import StreamInfo
-from annotate.readers.ros_messages import Kind, message_kind
-from annotate.topic_map import REQUIRED_ROLES, RoleMap, TopicMap
+from annotate.readers.gripper import KNOWN_GAPS, GripperSpec
+from annotate.readers.ros.messages import Kind, message_kind
+from annotate.readers.topic_map import REQUIRED_ROLES, RoleMap, TopicMap
 
 T = TypeVar("T")  # a reader's undecoded message
 

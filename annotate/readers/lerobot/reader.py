@@ -1,6 +1,6 @@
 """The LeRobot reader: LeRobot datasets (v2.0, v2.1, v3.0) on local disk as canonical demos.
 
-Metadata comes from `lerobot_meta`, the role mapping from `lerobot_roles`. Each episode is read
+Metadata comes from `meta`, the role mapping from `roles`. Each episode is read
 on its own: only its rows, through a forward cursor over the data files that decodes a small
 batch at a time, and only its video frames (`round(t * fps)`, seeking into the mp4). The package
 `lerobot` is not needed.
@@ -18,10 +18,10 @@ import pyarrow.parquet as pq
 
 from annotate.demo import Demo, Source, SyncReport, episode_id, slugify, validate
 from annotate.errors import BadInputError
-from annotate.gripper import GripperSpec, opening
 from annotate.readers.base import EpisodeShape, Inspection, ReadOptions, StreamInfo
 from annotate.readers.detect import is_lerobot
-from annotate.readers.lerobot_meta import (
+from annotate.readers.gripper import GripperSpec, opening
+from annotate.readers.lerobot.meta import (
     READ_ERRORS,
     Episode,
     Meta,
@@ -31,10 +31,10 @@ from annotate.readers.lerobot_meta import (
     metadata_sha256,
     shape,
 )
-from annotate.readers.lerobot_roles import Mapping, resolve, rpy_to_quat
+from annotate.readers.lerobot.roles import Mapping, resolve, rpy_to_quat
+from annotate.readers.sync import clean_stamps
+from annotate.readers.topic_map import load_topic_map
 from annotate.readers.video import decode_images, read_frames
-from annotate.sync import clean_stamps
-from annotate.topic_map import load_topic_map
 
 BATCH_ROWS = 64  # rows decoded at a time: bounds memory when rows carry embedded images
 # Read column chunks through a 1 MiB buffer instead of pre-buffering whole row groups: a v3 data

@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 
 from annotate.errors import AnnotateError
-from annotate.gripper import GripperSpec
-from annotate.topic_map import RoleMap, TopicMap, load_topic_map, parse_topic_map
+from annotate.readers.gripper import GripperSpec
+from annotate.readers.topic_map import RoleMap, TopicMap, load_topic_map, parse_topic_map
 
 FULL = """\
 reference: agentview

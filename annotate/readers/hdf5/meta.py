@@ -1,5 +1,5 @@
 """File-level facts of an HDF5 demo file, from its `data` attributes: task, instruction, rate,
-robot and image convention (see `hdf5_layouts` for where each layout keeps them).
+robot and image convention (see `layouts` for where each layout keeps them).
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import numpy as np
 
 from annotate.demo import slugify
 from annotate.errors import BadInputError
-from annotate.gripper import KNOWN_GAPS
-from annotate.readers.hdf5_layouts import Layout
+from annotate.readers.gripper import KNOWN_GAPS
+from annotate.readers.hdf5.layouts import Layout
 
 # robosuite's default control frequency, which LIBERO and robomimic files inherit.
 DEFAULT_CONTROL_FREQ = 20.0

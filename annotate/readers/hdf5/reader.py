@@ -1,6 +1,6 @@
 """The HDF5 reader: LIBERO, robomimic and robosuite human-demo files -> canonical `Demo`s.
 
-The layout is detected from the file's structure (`hdf5_layouts`); demos are read one group at a
+The layout is detected from the file's structure (`layouts`); demos are read one group at a
 time in natural order, so memory is bounded by one episode. Every library error is translated
 into a one-line `BadInputError` naming the file and, once a demo is being read, the demo.
 """
@@ -16,10 +16,10 @@ import numpy as np
 
 from annotate.demo import Demo, Source, SyncReport, episode_id, file_sha256, validate
 from annotate.errors import BadInputError
-from annotate.gripper import GripperSpec, finger_gap, opening
 from annotate.readers.base import EpisodeShape, Inspection, ReadOptions
-from annotate.readers.hdf5_inspect import episode_shapes, inspect_file
-from annotate.readers.hdf5_layouts import (
+from annotate.readers.gripper import GripperSpec, finger_gap, opening
+from annotate.readers.hdf5.inspection import episode_shapes, inspect_file
+from annotate.readers.hdf5.layouts import (
     LIBRARY_ERRORS,
     OBJECT,
     TIMESTAMPS,
@@ -33,9 +33,9 @@ from annotate.readers.hdf5_layouts import (
     read_field,
     select_demos,
 )
-from annotate.readers.hdf5_meta import NO_INSTRUCTION, FileInfo, file_info, image_convention
+from annotate.readers.hdf5.meta import NO_INSTRUCTION, FileInfo, file_info, image_convention
+from annotate.readers.sync import clean_stamps
 from annotate.rotation import axis_angle_to_quat
-from annotate.sync import clean_stamps
 
 HDF5_MAGIC = b"\x89HDF\r\n\x1a\n"
 # A stored quaternion further than this from unit norm is not an orientation.
@@ -84,8 +84,9 @@ def _timestamps(group: h5py.Group, frames: int, info: FileInfo) -> np.ndarray:
 
 def _stamp_order(times: np.ndarray) -> tuple[np.ndarray | None, tuple[str, ...]]:
     """The frames' order by their recorded stamps, a repeated stamp keeping its last frame, as
-    the ROS readers treat their streams (`annotate.sync.clean_stamps`), and the warnings; None
-    when the stamps already increase (or are not finite, which `validate` names)."""
+    the ROS readers treat their streams (`annotate.readers.sync.clean_stamps`), and the
+    warnings; None when the stamps already increase (or are not finite, which `validate`
+    names)."""
     if not np.all(np.isfinite(times)):
         return None, ()
     order, warnings = clean_stamps(TIMESTAMPS, times)

@@ -2,7 +2,8 @@
 
 The readers collect, per topic, each message with its stamp (header stamp, else log time); this
 module turns the role topics into arrays and samples every stream as-of onto the reference clock
-(a camera, a fixed rate, or the eef pose when there is no camera) with `annotate.sync.align`.
+(a camera, a fixed rate, or the eef pose when there is no camera) with
+`annotate.readers.sync.align`.
 """
 
 from __future__ import annotations
@@ -20,9 +21,9 @@ from annotate.demo import Demo, Source, SyncReport, episode_id, slugify, validat
 from annotate.derive import ACTION_DIM as DERIVED_ACTION_DIM
 from annotate.derive import derive_actions
 from annotate.errors import BadInputError
-from annotate.gripper import GripperSpec, opening
 from annotate.readers.base import EpisodeShape, ReadOptions
-from annotate.readers.ros_messages import (
+from annotate.readers.gripper import GripperSpec, opening
+from annotate.readers.ros.messages import (
     Kind,
     MessageError,
     joint_state,
@@ -32,9 +33,9 @@ from annotate.readers.ros_messages import (
     to_text,
     to_vector,
 )
-from annotate.readers.ros_roles import Roles, default_gripper_spec, is_finger, missing_reason
-from annotate.sync import Stream, align, rate_reference
-from annotate.topic_map import TopicMap
+from annotate.readers.ros.roles import Roles, default_gripper_spec, is_finger, missing_reason
+from annotate.readers.sync import Stream, align, rate_reference
+from annotate.readers.topic_map import TopicMap
 
 # What a conversion raises on a message that does not hold what its type promises.
 CONVERSION_ERRORS: tuple[type[Exception], ...] = (

@@ -1,0 +1,1 @@
+"""Tests of the LeRobot reader and its helpers."""
