@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 from dataclasses import asdict
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from tqdm import tqdm
@@ -29,7 +29,9 @@ from skillbase import SkillBaseError
 class _DefaultToRun(TyperGroup):
     """`sce-annotate DEMOS --out SHARDS` means `sce-annotate run DEMOS --out SHARDS`."""
 
-    def parse_args(self, ctx, args):  # type: ignore[no-untyped-def]
+    # ctx is Any: its class is click's Context or, in newer typer, typer's vendored copy of it
+    # (typer._click), so no one import names it for every typer this project allows.
+    def parse_args(self, ctx: Any, args: list[str]) -> list[str]:
         if args and args[0] not in self.commands and args[0] not in ("--help", "-h"):
             args = ["run", *args]
         return super().parse_args(ctx, args)

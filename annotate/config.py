@@ -166,7 +166,7 @@ def _build(section: str, values: dict[str, Any], source: str) -> Any:
             f"{source}: unknown {section} settings {sorted(unknown)}"
             + (hint if section == "segment" and "min_segment" in unknown else "")
         )
-    fixed = {
+    fixed: dict[str, Any] = {
         k: (Path(v) if k in _PATH_FIELDS and v is not None else v) for k, v in values.items()
     }
     if section == "pipeline" and fixed.get("cameras") is not None:

@@ -6,6 +6,7 @@ keeps no state; what comes back is small (JPEG bytes, not decoded frames).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -43,7 +44,7 @@ class PreparedEpisode:
     state: np.ndarray
     state_names: tuple[str, ...]
     action: np.ndarray
-    images: dict[str, list[bytes]]
+    images: dict[str, Sequence[bytes]]
     segments: tuple[tuple[int, int, str], ...]
     views: tuple[SegmentView, ...]
     speed: np.ndarray

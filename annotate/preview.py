@@ -18,6 +18,7 @@ matplotlib.use("Agg")  # files only; never a window
 import matplotlib.pyplot as plt
 import numpy as np
 
+from annotate.errors import AnnotateError
 from annotate.prepare import PreparedEpisode
 from contract import atomic
 
@@ -26,6 +27,8 @@ MAX_KEY_FRAMES = 8
 
 def _decode(jpeg: bytes) -> np.ndarray:
     image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+    if image is None:  # the frames are this run's own JPEGs: only a bug gets here
+        raise AnnotateError("preview: a key frame is not a decodable JPEG")
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 

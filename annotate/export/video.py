@@ -25,6 +25,7 @@ from typing import Any
 
 import av
 import numpy as np
+from av.video.stream import VideoStream
 
 from annotate.export.config import ExportConfig
 from annotate.export.errors import ExportError
@@ -91,6 +92,10 @@ class VideoEncoder:
             )
         except (av.FFmpegError, ValueError) as err:
             raise ExportError(f"{path}: cannot start the {config.encoder} encoder ({err})") from err
+        if not isinstance(stream, VideoStream):  # an audio or subtitle codec's name
+            self._container.close()
+            raise ExportError(f"{path}: {config.encoder} is not a video encoder")
+        self._closed = False
         stream.width, stream.height, stream.pix_fmt = width, height, config.pix_fmt
         stream.time_base = Fraction(1, fps)
         try:
@@ -120,7 +125,10 @@ class VideoEncoder:
     def converted(self, frames: np.ndarray) -> list[av.VideoFrame]:
         """RGB frames in the encoder's pixel format, converted by the call `encode` makes
         (PyAV's reformatter with the codec's size, format and thread count); thread-safe."""
-        return [self._frame(image).reformat(self.width, self.height, self._format,
+        # PyAV's stub types `format` as str; the implementation takes a VideoFormat as well
+        # (av/video/reformatter.py, `_resolve_format`), which saves a name lookup a frame.
+        return [self._frame(image).reformat(self.width, self.height,
+                                            self._format,  # type: ignore[arg-type]
                                             threads=self._threads) for image in frames]
 
     def write_converted(self, frames: Iterable[av.VideoFrame]) -> None:
@@ -145,13 +153,13 @@ class VideoEncoder:
 
     def close(self) -> None:
         """Flush the encoder and finish the file."""
-        if self._container is None:
+        if self._closed:
             return
         try:
             self._container.mux(self._stream.encode(None))
         finally:
             self._container.close()
-            self._container = None
+            self._closed = True
 
     def __enter__(self) -> VideoEncoder:
         return self

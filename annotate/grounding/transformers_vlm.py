@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from annotate.grounding.base import Candidate, GroundingConfig, KnownSkill, SegmentView
+from annotate.grounding.base import Candidate, GroundingConfig, KnownSkill, SegmentView, Source
 from annotate.grounding.cache import ResponseCache, cache_key
 from annotate.grounding.errors import GroundingError, InvalidAnswer
 from annotate.grounding.prompt import Answer, check_prompt_version, parse_answer, prompt_texts
@@ -102,7 +102,7 @@ class _ImageTextProcessor:
 class TransformersGrounder:
     """Grounds segments with a local VLM (see the module docstring)."""
 
-    source = "transformers"
+    source: Source = "transformers"
 
     def __init__(self, config: GroundingConfig) -> None:
         if config.model_path is None:

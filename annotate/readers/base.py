@@ -75,7 +75,11 @@ class EpisodeShape:
 class Reader(Protocol):
     """A format: `probe` recognises an input cheaply, `episodes` streams its demos."""
 
-    name: str
+    # Read-only, so that a reader may declare a narrower type (RosbagReader's Literal).
+    @property
+    def name(self) -> str:
+        """The format name (one of `FORMATS`)."""
+        ...
 
     def probe(self, path: Path) -> bool:
         """True if `path` (a file or folder) looks like this format (suffix, magic, markers)."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -153,7 +154,7 @@ def _v2_episodes(root: Path, info: dict[str, Any], videos: list[str]) -> list[Ep
                 root, f"meta/episodes.jsonl: entry without episode_index/length ({err})"
             ) from err
         where = {"episode_chunk": index // max(chunks, 1), "episode_index": index}
-        clips = {
+        clips: dict[str, tuple[str, float, float | None]] = {
             key: (
                 _template(root, "video_path", info["video_path"], video_key=key, **where),
                 0.0,
@@ -248,7 +249,7 @@ def _tasks(root: Path, version: str) -> tuple[dict[int, str], list[Path]]:
             table = read_parquet(root, path)
             # pandas writes the task strings as the index: a "task" or "__index_level_0__" column.
             text = next(c for c in ("task", "__index_level_0__") if c in table.column_names)
-            pairs = zip(
+            pairs: Iterable[tuple[Any, Any]] = zip(
                 table.column("task_index").to_pylist(), table.column(text).to_pylist(), strict=True
             )
         else:

@@ -9,6 +9,7 @@ module turns the role topics into arrays and samples every stream as-of onto the
 from __future__ import annotations
 
 import dataclasses
+import functools
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -233,18 +234,18 @@ def _synchronise(
 
 def _texts(roles: Roles, b: _Builder, notes: list[str]) -> tuple[str, str]:
     """(instruction, task): topic map texts, the instruction and task topics, the file name."""
-    instruction = roles.instruction_text
-    if instruction is None and roles.instruction in b.topics:
-        every = np.arange(len(b.topics[roles.instruction].messages))
-        texts = b.convert(roles.instruction, every, to_text)
+    instruction, topic = roles.instruction_text, roles.instruction
+    if instruction is None and topic is not None and topic in b.topics:
+        every = np.arange(len(b.topics[topic].messages))
+        texts = b.convert(topic, every, to_text)
         instruction = next((t for t in texts if t.strip()), "")
     if not instruction:
         instruction = ""
         notes.append("no language instruction (topic or topic map text): using ''")
-    task = roles.task_text
-    if task is None and roles.task in b.topics:
-        every = np.arange(len(b.topics[roles.task].messages))
-        task = next((slugify(t) for t in b.convert(roles.task, every, to_text) if t.strip()), None)
+    task, topic = roles.task_text, roles.task
+    if task is None and topic is not None and topic in b.topics:
+        every = np.arange(len(b.topics[topic].messages))
+        task = next((slugify(t) for t in b.convert(topic, every, to_text) if t.strip()), None)
     task = task or (slugify(instruction) if instruction else "")
     where = Path(b.source.path)
     return instruction, task or task_from_stem(where.name if where.is_dir() else where.stem)
@@ -272,8 +273,8 @@ def build_demo(
 
     images = {}
     for camera, topic in roles.cameras.items():
-        msgtype = topics[topic].type
-        frames = b.convert(topic, picked[topic], lambda m, t=msgtype: to_image(m, t))
+        decode = functools.partial(to_image, msgtype=topics[topic].type)
+        frames = b.convert(topic, picked[topic], decode)
         images[camera] = b.stack(topic, frames)
     eef_field = roles.eef_field
     poses = b.convert(roles.eef_pose, picked[roles.eef_pose], lambda m: to_pose(m, eef_field))

@@ -95,6 +95,12 @@ class _Damaged(Exception):
     """The file's structure is damaged (`_boundary` words it and says whether --salvage helps)."""
 
 
+# Named tuples of exception classes rather than `except (*LIBRARY_ERRORS, X)`: mypy cannot type a
+# starred tuple in an except clause.
+_READ_ERRORS: tuple[type[Exception], ...] = (*LIBRARY_ERRORS, _Damaged)
+_DECODE_ERRORS: tuple[type[Exception], ...] = (*LIBRARY_ERRORS, BadInputError)
+
+
 def _salvage_hint(path: Path, options: ReadOptions) -> str:
     """How the error message ends: the exact repair where --salvage reads a demo, else why not.
 
@@ -115,7 +121,7 @@ def _salvage_hint(path: Path, options: ReadOptions) -> str:
 def _boundary(path: Path, options: ReadOptions) -> Iterator[None]:
     try:
         yield
-    except (*LIBRARY_ERRORS, _Damaged) as err:
+    except _READ_ERRORS as err:
         reason = f"cannot read MCAP: {_plain(err)}"
         if isinstance(err, _Damaged):
             reason = str(err)
@@ -370,7 +376,7 @@ def _joint_names(
             continue
         try:
             names[info.topic] = joint_state(decoders.decode(message))[0]
-        except (*LIBRARY_ERRORS, BadInputError):
+        except _DECODE_ERRORS:
             continue  # inspect reports the topic anyway; reading it names the error
     return names
 

@@ -137,7 +137,7 @@ def default_gripper_spec(names: Sequence[str]) -> GripperSpec | None:
 
 def _preferred(candidates: Sequence[TopicInfo], words: Sequence[str]) -> TopicInfo | None:
     named = [c for c in candidates if any(w in c.topic.lower() for w in words)]
-    return (named or list(candidates) or [None])[0]
+    return next(iter(named or candidates), None)
 
 
 def _mapped(

@@ -79,6 +79,9 @@ LIBRARY_ERRORS: tuple[type[Exception], ...] = (
     MemoryError,
     ArithmeticError,  # OverflowError from absurd lengths in damaged records
 )
+# A named tuple, not `except (BadInputError, *LIBRARY_ERRORS)`: mypy cannot type a starred tuple
+# in an except clause.
+_OPEN_ERRORS: tuple[type[Exception], ...] = (BadInputError, *LIBRARY_ERRORS)
 _NO_DEFINITIONS = "no type definitions"
 _YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
@@ -362,7 +365,7 @@ class RosbagReader:
         # readers so that an empty bag or missing roles are named first, as `inspect` would.
         try:
             decoder = _open_any(bag, info, typestore_for(bag, options.typestore))
-        except (BadInputError, *LIBRARY_ERRORS) as err:
+        except _OPEN_ERRORS as err:
             self._refuse(bag, info, topic_map, err)
         with _boundary(bag, self.name), contextlib.closing(decoder.reader):
             infos = self._infos(bag, info, decoder)
