@@ -188,6 +188,7 @@ class TrainConfig:
             raise TrainError(f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}")
 
     def to_json(self) -> dict[str, Any]:
+        """The config as plain JSON values (paths as strings, tuples as lists)."""
         return _plain(dataclasses.asdict(self))
 
     @property
@@ -297,4 +298,5 @@ def load_config(path: Path | None, section: str | None = None) -> TrainConfig:
 
 
 def dump_config(config: TrainConfig) -> str:
+    """The config as YAML, keys in field order (`load_config` reads it back)."""
     return yaml.safe_dump(config.to_json(), sort_keys=False)

@@ -69,6 +69,8 @@ class StageSamples:
         return int(self.state.shape[0])
 
     def images(self, rows: np.ndarray) -> np.ndarray:
+        """uint8 (len(rows), cameras, 3, S, S) frames of samples `rows`: from the
+        decoded array, else decoded from the JPEGs now."""
         if self.frames is not None:
             return self.frames[rows]
         assert self.jpegs is not None

@@ -37,6 +37,7 @@ class Episode:
 
     @property
     def frames(self) -> int:
+        """The episode's length T in frames."""
         return int(self.state.shape[0])
 
 

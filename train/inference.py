@@ -135,6 +135,7 @@ class LoadedPolicy:
         }
 
     def skill_name(self, index: int) -> str:
+        """The name of expert `index`'s skill; its skill-base key where the base has no name."""
         key = self.skills.keys[index]
         return self.skill_names.get(key, key)
 

@@ -16,6 +16,9 @@ MIN_STD = 1e-2
 
 @dataclass(frozen=True)
 class Normalizer:
+    """Per-dimension mean and std (float32) of state and action, fitted on the data a stage
+    may read (`from_episodes`) or the identity."""
+
     state_mean: np.ndarray
     state_std: np.ndarray
     action_mean: np.ndarray
@@ -48,15 +51,19 @@ class Normalizer:
         )
 
     def state(self, state: np.ndarray) -> np.ndarray:
+        """State to zero mean and unit std, float32."""
         return ((state - self.state_mean) / self.state_std).astype(np.float32)
 
     def action(self, action: np.ndarray) -> np.ndarray:
+        """Actions to zero mean and unit std, float32."""
         return ((action - self.action_mean) / self.action_std).astype(np.float32)
 
     def unnormalize_action(self, action: np.ndarray) -> np.ndarray:
+        """The inverse of `action`: normalised actions back to the stored units."""
         return (action * self.action_std + self.action_mean).astype(np.float32)
 
     def to_json(self) -> dict[str, Any]:
+        """The four arrays as lists, as checkpoints store them."""
         return {
             k: getattr(self, k).tolist()
             for k in ("state_mean", "state_std", "action_mean", "action_std")
@@ -64,4 +71,5 @@ class Normalizer:
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> Normalizer:
+        """The normaliser `to_json` wrote."""
         return cls(**{k: np.asarray(v, np.float32) for k, v in data.items()})

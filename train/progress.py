@@ -56,6 +56,8 @@ class StageLog:
         self.write(f"{self.label}: {self.total} steps{resumed}")
 
     def step(self, done: int, loss: torch.Tensor | float) -> None:
+        """Note that `done` steps are complete; a line (reading `loss`) is written at
+        most every `every_s` seconds."""
         self._done = done
         now = self.clock()
         if now - self._last >= self.every_s and done < self.total:
@@ -64,6 +66,7 @@ class StageLog:
             self.write(self._line(now))
 
     def finish(self) -> None:
+        """Write the stage's last line: the steps done and the time taken."""
         now = self.clock()
         elapsed = format_duration(now - self._began)
         self.write(f"{self.label}: done, {self._done}/{self.total} steps in {elapsed}")

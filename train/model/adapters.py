@@ -36,6 +36,7 @@ class ExpertPool(nn.Module):
 
     @property
     def size(self) -> int:
+        """Experts in the pool, over every growth step."""
         return sum(p.shape[0] for p in self.down)
 
     def grow(self, count: int) -> list[nn.Parameter]:
@@ -116,9 +117,12 @@ class GrowingOutputs(nn.Module):
 
     @property
     def size(self) -> int:
+        """Outputs so far, over every growth step."""
         return sum(p.shape[0] for p in self.weight)
 
     def grow(self, count: int) -> list[nn.Parameter]:
+        """Append `count` outputs (weights uniform in +-1/sqrt(features), bias 0);
+        returns their new parameters."""
         if count <= 0:
             return []
         device = self.weight[0].device if len(self.weight) else None
@@ -132,6 +136,7 @@ class GrowingOutputs(nn.Module):
         return [weight, bias]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x (..., features) -> (..., size): every output, as one linear map."""
         return F.linear(x, _chunks(self.weight, 0), _chunks(self.bias, 0))
 
 
@@ -147,9 +152,11 @@ class GrowingInputs(nn.Module):
 
     @property
     def size(self) -> int:
+        """Inputs so far, over every growth step."""
         return sum(p.shape[1] for p in self.weight)
 
     def grow(self, count: int) -> list[nn.Parameter]:
+        """Append `count` inputs with zero weights; returns the new parameter."""
         if count <= 0:
             return []
         device = self.weight[0].device if len(self.weight) else None
@@ -159,4 +166,5 @@ class GrowingInputs(nn.Module):
         return [weight]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """x (..., size) -> (..., outputs): every input, as one linear map."""
         return F.linear(x, _chunks(self.weight, 1))

@@ -33,6 +33,7 @@ class Block(nn.Module):
         self.mlp = nn.Sequential(nn.Linear(dim, 4 * dim), nn.GELU(), nn.Linear(4 * dim, dim))
 
     def forward(self, y: torch.Tensor) -> torch.Tensor:
+        """y (B, L, dim) -> (B, L, dim)."""
         x = self.norm1(y)
         y = y + self.attn(x, x, x, need_weights=False)[0]
         return y + self.mlp(self.norm2(y))
@@ -54,5 +55,7 @@ class ActionDecoder(nn.Module):
     def tokens(
         self, z: torch.Tensor, e: torch.Tensor, x_t: torch.Tensor, t: torch.Tensor
     ) -> torch.Tensor:
+        """The input sequence (B, 2 + chunk, dim): the condition z, the state
+        feature e, then the noisy actions x_t with the flow time t added, plus learned positions."""
         actions = self.embed_action(x_t) + self.embed_time(time_embedding(t, self.dim))[:, None]
         return torch.cat([z[:, None], e[:, None], actions], dim=1) + self.position

@@ -22,12 +22,15 @@ class SkillHead(nn.Module):
 
     @property
     def skills(self) -> int:
+        """Skills the head has an output for."""
         return self.out.size
 
     def grow(self, count: int) -> list[nn.Parameter]:
+        """Add outputs for `count` new skills; returns their parameters."""
         return self.out.grow(count)
 
     def forward(self, c: torch.Tensor) -> torch.Tensor:
+        """Skill logits (B, skills) of the condition c (B, cond_dim)."""
         return self.out(self.mlp(c))
 
 
@@ -113,7 +116,9 @@ class TaskExperts(nn.Module):
         self.experts = ExpertPool(dim, bottleneck, tasks)
 
     def grow(self, count: int) -> list[nn.Parameter]:
+        """Add `count` task experts; returns their parameters."""
         return self.experts.grow(count)
 
     def forward(self, y: torch.Tensor, task: torch.Tensor) -> torch.Tensor:
+        """Each sample's own task expert on y (B, T, d); task (B,) picks it."""
         return self.experts.routed(y, task)

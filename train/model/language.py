@@ -43,6 +43,8 @@ class LearnedLanguage(nn.Module):
         self._tokens: dict[str, list[int]] = {}
 
     def forward(self, instructions: list[str]) -> torch.Tensor:
+        """Instructions -> (len(instructions), hidden): each one's mean
+        word-bucket embedding, projected."""
         flat: list[int] = []
         offsets: list[int] = []
         for text in instructions:
@@ -89,6 +91,8 @@ class FrozenSentenceLanguage(nn.Module):
         return self._cache[text]
 
     def forward(self, instructions: list[str]) -> torch.Tensor:
+        """Instructions -> (len(instructions), hidden): the cached
+        sentence embeddings, projected (only the projection trains)."""
         device = self.project.weight.device
         stacked = torch.stack([self._embed(t) for t in instructions]).to(device)
         return self.project(stacked)

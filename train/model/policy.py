@@ -35,6 +35,7 @@ class Batch:
     task: torch.Tensor  # (B,) task index
 
     def to(self, device: torch.device) -> Batch:
+        """The batch on `device`: tensors copied without blocking, instructions as they are."""
         return Batch(
             images=self.images.to(device, non_blocking=True),
             state=self.state.to(device, non_blocking=True),
@@ -137,10 +138,14 @@ class SCEPolicy(nn.Module):
     def condition(
         self, images: torch.Tensor, state: torch.Tensor, instructions: list[str]
     ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(z, e), each (B, hidden): the fused vision and language feature, and
+        the state feature."""
         z = self.fuse(torch.cat([self.vision(images), self.language(instructions)], dim=-1))
         return z, self.psi(state)
 
     def skill_logits(self, z: torch.Tensor, e: torch.Tensor) -> torch.Tensor | None:
+        """The skill head's logits (B, skills) from z and e; None without a
+        head or before it has a skill."""
         if self.skill_head is None or self.skill_head.skills == 0:
             return None
         return self.skill_head(torch.cat([z, e], dim=-1))

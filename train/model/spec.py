@@ -37,10 +37,12 @@ class PolicySpec:
 
     @property
     def skills(self) -> int:
+        """Execution experts (skill-head outputs), over every growth step."""
         return sum(self.skill_chunks)
 
     @property
     def tasks(self) -> int:
+        """Task experts, over every growth step."""
         return sum(self.task_chunks)
 
     @classmethod
@@ -53,6 +55,8 @@ class PolicySpec:
         action_dim: int,
         state_names: tuple[str, ...] = (),
     ) -> PolicySpec:
+        """The spec of a fresh policy for `config`'s method: no experts yet,
+        they grow stage by stage."""
         preset = config.preset
         return cls(
             cameras=cameras,
@@ -68,6 +72,8 @@ class PolicySpec:
         )
 
     def to_json(self) -> dict[str, Any]:
+        """The spec as plain JSON values (tuples as lists, the language path as
+        a string), as checkpoints store it."""
         data = dataclasses.asdict(self)
         data["cameras"] = list(self.cameras)
         data["skill_chunks"] = list(self.skill_chunks)
@@ -79,6 +85,7 @@ class PolicySpec:
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> PolicySpec:
+        """The spec `to_json` wrote; one without `state_names` reads as ()."""
         from pathlib import Path
 
         model = dict(data["model"])

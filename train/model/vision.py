@@ -14,6 +14,7 @@ class SpatialSoftmax(nn.Module):
     """(B, C, H, W) feature maps -> (B, 2C) expected x and y of each map, in [-1, 1]."""
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
+        """(B, C, H, W) -> (B, 2C): the expected x of every map, then y."""
         batch, channels, height, width = features.shape
         weights = torch.softmax(features.flatten(2), dim=-1).view(batch, channels, height, width)
         ys = torch.linspace(-1.0, 1.0, height, device=features.device, dtype=features.dtype)
@@ -47,6 +48,7 @@ class CameraCNN(nn.Module):
         self.keypoints = SpatialSoftmax()
 
     def forward(self, image: torch.Tensor) -> torch.Tensor:
+        """image (B, 3, S, S) in [0, 1] -> keypoints (B, 2 * channels)."""
         return self.keypoints(self.net(image))
 
 
@@ -59,5 +61,7 @@ class VisionEncoder(nn.Module):
         self.project = nn.Linear(2 * channels * cameras, hidden)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
+        """images (B, cameras, 3, S, S) -> (B, hidden): every camera's
+        keypoints, concatenated and projected."""
         keypoints = [cnn(images[:, i]) for i, cnn in enumerate(self.cameras)]
         return self.project(torch.cat(keypoints, dim=-1))
