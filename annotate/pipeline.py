@@ -184,11 +184,16 @@ class _Run:
         assert self.manifest.layout is not None
         ours, theirs = layout.to_json(), self.manifest.layout.to_json()
         differs = ", ".join(k for k in ours if ours[k] != theirs[k])
+        # --state eef keeps the action width: it is a way on only where the widths agree.
+        eef = (
+            "or annotate the whole folder into a new --out with --state eef (eef pose and "
+            "gripper only, the cameras named by --cameras), "
+            if layout.action_dim == self.manifest.layout.action_dim else ""
+        )
         return (
             f"{episode.source.path} episode {episode.source.key}: its layout differs from the "
             f"shards' in {differs} ({ours} against {theirs}); annotate it into another --out, "
-            f"or annotate the whole folder into a new --out with --state eef (eef pose and "
-            f"gripper only, the cameras named by --cameras), or pass --skip-bad to leave it out"
+            f"{eef}or pass --skip-bad to leave it out"
         )
 
     def check_layouts(self, episodes: tuple[PreparedEpisode, ...]) -> str | None:

@@ -196,3 +196,18 @@ def test_the_run_stops_before_any_work_or_skips_the_misfit(hdf5: Path, tmp_path:
     assert re.search(r"^inputs skipped +1$", skipped.stdout, re.MULTILINE)
     assert re.search(r"^episodes +2$", skipped.stdout, re.MULTILINE)
     assert str(inputs["rosbag2"]) in skipped.stderr
+
+
+def test_one_format_folder_with_two_action_widths_stops_without_offering_eef(
+    tmp_path: Path,
+) -> None:
+    """Two bags of one format reach the run's own check (the early one covers mixed formats):
+    its message, too, offers --state eef only where the action widths agree."""
+    demos = tmp_path / "demos"
+    demos.mkdir()
+    fx.write_rosbag2(fx.stream(), demos / "a_lift_000")
+    fx.write_rosbag2(fx.edit(fx.stream(), ACTION, None, _narrow_action), demos / "b_lift_001")
+    result = CliRunner().invoke(app, [str(demos), "--out", str(tmp_path / "shards")])
+    assert result.exit_code != 0
+    assert "its layout differs from the shards' in action_dim" in result.output
+    assert "--skip-bad" in result.output and "--state eef" not in result.output
