@@ -17,7 +17,9 @@ import numpy as np
 
 from sim.env import CONTROL_FREQ, SimEnv, checked_settings
 from sim.errors import SimError
+from sim.libero.bddl import read_bddl
 from sim.libero.config import import_libero
+from sim.libero.release import SETTLE_STEPS, placed_objects, release_state
 from sim.libero.suites import LiberoTaskSpec, get_libero_task
 from sim.observation import CAMERAS, Observation
 from sim.render import RenderMode, RenderSettings, apply_render_settings
@@ -48,6 +50,8 @@ class LiberoEnv(SimEnv):
 
     Actions are OSC_POSE deltas, as for every `SimEnv`. `raw` is the robosuite environment
     inside LIBERO's wrapper (`wrapper`), so experts read object and fixture poses from it.
+    release_check: success (libero's `check_success`) counts only once every object the goal
+    places is released (`sim.libero.release`); False gives libero's bare check.
     """
 
     task: LiberoTaskSpec
@@ -59,8 +63,12 @@ class LiberoEnv(SimEnv):
         image_size: int,
         seed: int,
         render: RenderSettings,
+        release_check: bool = True,
     ) -> None:
         self.task = task
+        self.release_check = release_check
+        # The objects whose placement must be let go of before success counts.
+        self.placed = placed_objects(read_bddl(bddl_path(task)).goal)
         self.cameras = cameras
         self.image_size = image_size
         self.seed = seed
@@ -90,6 +98,8 @@ class LiberoEnv(SimEnv):
         self.init_states = load_init_states(task)
         self.init_index = 0
         self.steps = 0
+        self._settled_for = 0  # steps in a row with libero's check and the release holding
+        self._checked_at = -1  # the step `_settled_for` was last counted at
         self._last_raw: dict[str, np.ndarray] = {}
 
     def reset(self, seed: int | None = None) -> Observation:
@@ -110,11 +120,22 @@ class LiberoEnv(SimEnv):
         for _ in range(self.task.wait_steps):
             raw, *_ = self.raw.step(np.zeros(7))
         self.steps = 0
+        self._settled_for, self._checked_at = 0, -1
         return self._observe(raw)
 
     def success(self) -> bool:
-        """LIBERO's goal predicate (`check_success`: every bddl goal atom holds)."""
-        return bool(self.wrapper.check_success())
+        """LIBERO's goal predicate (`check_success`: every bddl goal atom holds); with the
+        release check, only once it has held for `SETTLE_STEPS` steps in a row with every object
+        the goal places released (fingers open, untouched, at rest)."""
+        if not self.release_check or not self.placed:
+            return bool(self.wrapper.check_success())
+        # Counted once per step, however often it is asked (the evaluator asks again at the end).
+        if self._checked_at != self.steps:
+            self._checked_at = self.steps
+            holds = bool(self.wrapper.check_success())
+            holds = holds and release_state(self.raw, self.placed).released
+            self._settled_for = self._settled_for + 1 if holds else 0
+        return self._settled_for >= SETTLE_STEPS
 
     def set_sim_state(self, state: np.ndarray) -> Observation:
         """Restore a flattened MuJoCo state and return the observation there."""
@@ -148,13 +169,16 @@ def make_libero_env(
     image_size: int = 128,
     seed: int = 0,
     render: RenderMode | RenderSettings = "cheap",
+    release_check: bool = True,
 ) -> LiberoEnv:
     """Build the LIBERO environment for `task` (an id, `<suite>:<index>`, or a spec).
 
     cameras: canonical names from `sim.CAMERAS` (empty for state-only, ~80 steps/s).
     image_size: square side in pixels; 128 is LIBERO's own and, on llvmpipe, no slower than 84.
     render: "cheap" (no shadows, reflections or anti-aliasing; the default) or "default".
+    release_check: success only after the release of placed objects (the default); False
+    gives libero's bare `check_success`, which also holds while the hand still holds them.
     """
     spec = get_libero_task(task) if isinstance(task, str) else task
     settings = checked_settings(cameras, image_size, render)
-    return LiberoEnv(spec, tuple(cameras), image_size, seed, settings)
+    return LiberoEnv(spec, tuple(cameras), image_size, seed, settings, release_check)
