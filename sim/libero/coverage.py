@@ -1,0 +1,101 @@
+"""Expert coverage of a LIBERO suite: success over N fixed initial states and mean length per
+task, or why a task has no expert.
+
+    python -m sim.libero.coverage --suite libero-goal --states 50 [--out table.md]
+
+A task's expert is the registered one (`sim.libero.experts.make_libero_expert`) where there is
+one, else the goal-driven expert where its plan covers every goal atom; otherwise the row
+carries the plan's reasons and no episode runs. Episodes are state only, one environment per
+task, fixed states 0..N-1, success as `LiberoEnv.success` (libero's check after the release).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from sim.libero.expert_eval import evaluate_libero_expert
+from sim.libero.experts import EXPERT_TASKS, GOAL_DRIVEN, make_libero_expert
+from sim.libero.experts.goal import make_goal_expert, task_plan
+from sim.libero.suites import LiberoTaskSpec, suite_tasks
+
+
+@dataclass(frozen=True)
+class CoverageRow:
+    """One task: which expert ran ("goal", "hand-written", "" for none) and what it gave."""
+
+    index: int
+    task: str
+    instruction: str
+    expert: str
+    successes: int
+    episodes: int
+    mean_length: float
+    seconds: float
+    reason: str = ""
+
+
+def task_coverage(spec: LiberoTaskSpec, states: int) -> CoverageRow:
+    """Measure one task's expert over fixed states 0..states-1 (or say why there is none)."""
+    if spec.id in EXPERT_TASKS:
+        kind = "goal" if spec.id in GOAL_DRIVEN else "hand-written"
+        make = lambda task: make_libero_expert(task.id)  # noqa: E731
+    else:
+        plan = task_plan(spec)
+        if not plan.supported:
+            reason = "; ".join(plan.unsupported)
+            return CoverageRow(spec.index, spec.id, spec.instruction, "", 0, 0, 0.0, 0.0, reason)
+        kind, make = "goal", make_goal_expert
+    result = evaluate_libero_expert(spec, range(states), make)
+    return CoverageRow(
+        spec.index,
+        spec.id,
+        spec.instruction,
+        kind,
+        result.successes,
+        result.episodes,
+        result.mean_length,
+        result.seconds,
+    )
+
+
+def markdown(rows: Sequence[CoverageRow]) -> str:
+    """The rows as a markdown table."""
+    lines = [
+        "| index | task | expert | success | mean length (steps) | wall time (s) |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for row in rows:
+        if not row.expert:
+            cells = ["none", "-", "-", f"- ({row.reason})"]
+        else:
+            length = f"{row.mean_length:.1f}" if row.successes else "-"
+            cells = [row.expert, f"{row.successes}/{row.episodes}", length, f"{row.seconds:.0f}"]
+        lines.append(f"| {row.index} | {row.instruction} | " + " | ".join(cells) + " |")
+    covered = sum(1 for row in rows if row.expert and row.successes >= 0.9 * row.episodes)
+    lines.append("")
+    lines.append(f"{covered} of {len(rows)} tasks at >= 90 %.")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--suite", default="libero-goal", help="libero-goal or libero-long")
+    parser.add_argument("--states", type=int, default=50, help="fixed initial states 0..N-1")
+    parser.add_argument("--out", type=Path, help="also write the table here")
+    args = parser.parse_args(argv)
+    rows = []
+    for spec in suite_tasks(args.suite):
+        row = task_coverage(spec, args.states)
+        rows.append(row)
+        print(f"{row.task}: {row.expert or 'none'} {row.successes}/{row.episodes}", flush=True)
+    table = markdown(rows)
+    print(table)
+    if args.out:
+        args.out.write_text(table, encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main()
