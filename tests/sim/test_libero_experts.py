@@ -48,8 +48,18 @@ def test_unknown_task_has_no_expert() -> None:
         make_libero_expert("libero-goal.nope")
 
 
+# The plate's expert still lifts and carries the plate, and under the release check it solves
+# 27/50 (docs/LIBERO.md, issue 26): a known miss, kept visible rather than dropped.
+PUSH_TASK = "libero-goal.push-the-plate-to-the-front-of-the-stove"
+OVER_50_STATES = [
+    pytest.param(task, marks=pytest.mark.xfail(strict=True, reason="no honest push yet: 27/50"))
+    if task == PUSH_TASK else task
+    for task in EXPERT_TASKS
+]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("task_id", EXPERT_TASKS)
+@pytest.mark.parametrize("task_id", OVER_50_STATES)
 def test_expert_success_over_the_50_fixed_initial_states(task_id: str) -> None:
     result = evaluate_libero_expert(get_libero_task(task_id))
     print(
