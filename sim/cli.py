@@ -68,6 +68,39 @@ def libero_tasks_command(
         typer.echo(f"{spec.id:50s} {spec.horizon:4d}  {spec.instruction}")
 
 
+@app.command("libero-coverage")
+def libero_coverage_command(
+    suite: Annotated[str, typer.Option(help="libero-goal or libero-long.")] = "libero-goal",
+    states: Annotated[
+        int,
+        typer.Option(help="Each expert runs from fixed initial states 0..N-1 (LIBERO has 50)."),
+    ] = INIT_STATES_PER_TASK,
+    out: Annotated[
+        Path | None, typer.Option(help="Also write the markdown table to this file.")
+    ] = None,
+) -> None:
+    """Measure the scripted experts over a LIBERO suite: success and mean length per task over
+    the fixed initial states, or why a task has no expert; prints a markdown table."""
+    if not 1 <= states <= INIT_STATES_PER_TASK:
+        _fail(SimError(f"--states must be 1..{INIT_STATES_PER_TASK} (LIBERO's fixed states), "
+                       f"got {states}"))
+    from sim.libero.coverage import CoverageRow, markdown, suite_coverage
+
+    def report(row: CoverageRow) -> None:
+        typer.echo(f"{row.task}: {row.expert or 'none'} {row.successes}/{row.episodes}")
+
+    try:
+        table = markdown(suite_coverage(suite, states, report))
+    except SimError as error:
+        _fail(error)
+    typer.echo(table)
+    if out is not None:
+        try:
+            out.write_text(table, encoding="utf-8")
+        except OSError as error:
+            _fail(SimError(f"{out}: cannot write the table ({error.strerror})"))
+
+
 @app.command("libero-setup")
 def libero_setup_command() -> None:
     """Link the LIBERO asset packages into libero and write its config (no prompt, no download)."""

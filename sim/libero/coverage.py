@@ -1,7 +1,7 @@
 """Expert coverage of a LIBERO suite: success over N fixed initial states and mean length per
 task, or why a task has no expert.
 
-    python -m sim.libero.coverage --suite libero-goal --states 50 [--out table.md]
+    sce-sim libero-coverage --suite libero-goal --states 50 [--out table.md]
 
 A task's expert is the registered one (`sim.libero.experts.make_libero_expert`) where there is
 one, else the goal-driven expert where its plan covers every goal atom; otherwise the row
@@ -11,10 +11,8 @@ task, fixed states 0..N-1, success as `LiberoEnv.success` (libero's check after 
 
 from __future__ import annotations
 
-import argparse
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 from sim.libero.expert_eval import evaluate_libero_expert
 from sim.libero.experts import EXPERT_TASKS, GOAL_DRIVEN, make_libero_expert
@@ -80,22 +78,14 @@ def markdown(rows: Sequence[CoverageRow]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv: Sequence[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--suite", default="libero-goal", help="libero-goal or libero-long")
-    parser.add_argument("--states", type=int, default=50, help="fixed initial states 0..N-1")
-    parser.add_argument("--out", type=Path, help="also write the table here")
-    args = parser.parse_args(argv)
+def suite_coverage(suite: str, states: int,
+                   on_row: Callable[[CoverageRow], None] | None = None) -> list[CoverageRow]:
+    """Every task of `suite` in benchmark order, each measured over fixed states 0..states-1;
+    `on_row` sees each row as it is done (a task takes minutes)."""
     rows = []
-    for spec in suite_tasks(args.suite):
-        row = task_coverage(spec, args.states)
+    for spec in suite_tasks(suite):
+        row = task_coverage(spec, states)
         rows.append(row)
-        print(f"{row.task}: {row.expert or 'none'} {row.successes}/{row.episodes}", flush=True)
-    table = markdown(rows)
-    print(table)
-    if args.out:
-        args.out.write_text(table, encoding="utf-8")
-
-
-if __name__ == "__main__":
-    main()
+        if on_row is not None:
+            on_row(row)
+    return rows
