@@ -35,7 +35,7 @@ GOAL_DRIVEN = frozenset(
 
 # "push" by its instruction, but the plate is lifted by its rim and carried over the cream
 # cheese: a push from outside slides over the plate's low rim, and the push from inside the
-# dish (`push.py`) does not yet reach the goal. Not honest to the instruction; see LIBERO.md.
+# dish (tried, LIBERO.md) does not reach the goal. Not honest to the instruction; see LIBERO.md.
 _CARRY_THE_PLATE = PickPlace(
     PLATE,
     PLATE_GRASP,

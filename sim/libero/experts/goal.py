@@ -165,7 +165,7 @@ def _placement(task: BddlTask, atom: On | In) -> tuple[list[Stage], str | None]:
     if target in task.regions and task.regions[target].owner in task.fixtures:
         owner = task.regions[target].owner
         if task.fixtures[owner] == "table":
-            # The plate's push is written (`push.py`) but does not yet solve the task.
+            # No push primitive solves the plate's task yet (docs/LIBERO.md).
             return [], f"{atom}: no primitive places on the table itself (push, free spot)"
     category = task.objects[obj]
     grip = GRIPS.get(category)
