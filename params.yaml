@@ -5,8 +5,9 @@
 
 record:
   # Three tasks the policy learns to >= 60 % right after their stage when it sees the objects'
-  # poses (lift, the can, the door), so that forgetting can show (docs/RESULTS.md).
-  tasks: lift,pick-place-can,door    # recorded, and learned one stage per task in this order
+  # poses, so that forgetting can show (docs/RESULTS.md). Door second: right after lift it
+  # was learned 19/20 (20 episodes, one run), after the can 3/10.
+  tasks: lift,door,pick-place-can    # recorded, and learned one stage per task in this order
   pretrain_tasks: ""   # recorded too, for runs with `--pretrain-tasks` in their options; "" none
   demos_per_task: 15
   image_size: 64                     # 64 px trains ~2x faster than 84 px on the CPU

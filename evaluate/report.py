@@ -43,6 +43,7 @@ class RunSummary:
     metrics: dict[str, float | None]
     complete: bool
     counts: CellCounts | None = None
+    tasks: tuple[str, ...] = ()
 
 
 def _matrix(rows: list[list[float | None]]) -> np.ndarray:
@@ -84,6 +85,7 @@ def load_summary(run_dir: Path) -> RunSummary:
         metrics={key: document["metrics"].get(key) for key, _ in COLUMNS},
         complete=bool(document.get("complete", True)),
         counts=counts_from_document(document),
+        tasks=tuple(str(t) for t in document.get("tasks", ())),
     )
 
 
@@ -229,9 +231,35 @@ def summary_sentence(rows: Sequence[MethodRow], found: Sequence[Difference]) -> 
             f"{best.method} ends highest (Final SR {percent(best.mean('final_sr') or 0.0)}, "
             f"{gap} {second.method} at {percent(second.mean('final_sr') or 0.0)})"
         )
+    weakest = weakest_own_stage([m for r in rows for m in r.runs])
+    if weakest:
+        parts.append(weakest)
     if not parts:
         return ""
     return "In these runs " + ", and ".join(parts) + " (95 % intervals).\n"
+
+
+def weakest_own_stage(runs: Sequence[RunSummary]) -> str:
+    """The lowest diagonal cell of R over `runs` (a task right after the stage that brought
+    it): whether every task was learned before forgetting can be read. "" without counts."""
+    cells = []
+    for run in runs:
+        if run.counts is None or len(run.tasks) != len(run.counts.introduced):
+            continue
+        for task, (stage, column) in zip(
+            run.tasks, ((s, k) for k, s in enumerate(run.counts.introduced)), strict=True
+        ):
+            n = run.counts.episodes[stage, column]
+            if not np.isnan(n):
+                cells.append((run.counts.successes[stage, column] / n, run, task, n))
+    if len(cells) < 2:
+        return ""
+    rate, run, task, n = min(cells, key=lambda c: c[0])
+    k = round(rate * n)
+    return (
+        f"right after its own stage every task reached {percent(rate)} % or more "
+        f"(lowest: {run.method}'s {task}, {k}/{int(n)})"
+    )
 
 
 def format_table(runs: Sequence[RunSummary], baseline: str | None = None) -> str:

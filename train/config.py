@@ -29,7 +29,7 @@ Method = Literal[
 ]
 METHODS: tuple[str, ...] = tuple(PRESETS)
 Trainable = Literal["all", "adapters", "adapters+language"]
-NormalizerFit = Literal["fixed", "first", "per-stage"]
+NormalizerFit = Literal["first-states", "first", "fixed", "per-stage"]
 TrainRouting = Literal["label", "predicted", "schedule"]
 
 
@@ -47,11 +47,12 @@ class DataConfig:
     cache_frames_mb: decoded frames are kept in memory up to this size.
     workers: DataLoader worker processes decoding JPEGs (0: in the training process).
     normalizer: how states and actions are scaled, the same at every stage for every method.
-        "first" (the default) fits mean and std once, on the first data the policy trains on
-        (the pretraining corpus, else stage 1), and keeps them; "fixed" keeps the stored units
-        (SI states, the controller's actions in [-1, 1]); "per-stage" refits them on each
-        stage's data (current tasks + replay), the older behaviour. docs/TRAINING.md has the
-        measurement behind the default.
+        "first-states" (the default) fits the states' mean and std once, on the first data the
+        policy trains on (the pretraining corpus, else stage 1), and keeps them, and leaves the
+        actions in the controller's fixed bounds ([-1, 1]); "first" fits the actions that way
+        too; "fixed" keeps the stored units (SI states, actions in [-1, 1]); "per-stage" refits
+        both on each stage's data (current tasks + replay), the older behaviour.
+        docs/TRAINING.md has the measurement behind the default.
     min_std: the least std a fitted dimension gets. A dimension the first task holds still
         (lift's gripper rotation) reaches later tasks enlarged by up to 1/min_std.
     """
@@ -64,7 +65,7 @@ class DataConfig:
     augment_shift: int = 0
     cache_frames_mb: int = 2048
     workers: int = 0
-    normalizer: NormalizerFit = "first"
+    normalizer: NormalizerFit = "first-states"
     min_std: float = MIN_STD
 
     def __post_init__(self) -> None:

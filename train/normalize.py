@@ -50,6 +50,16 @@ class Normalizer:
             action_std=np.maximum(action.std(0), min_std).astype(np.float32),
         )
 
+    def with_stored_actions(self) -> Normalizer:
+        """These state statistics, with actions left in the controller's fixed bounds."""
+        dim = self.action_mean.shape[0]
+        return Normalizer(
+            state_mean=self.state_mean,
+            state_std=self.state_std,
+            action_mean=np.zeros(dim, np.float32),
+            action_std=np.ones(dim, np.float32),
+        )
+
     def state(self, state: np.ndarray) -> np.ndarray:
         """State to zero mean and unit std, float32."""
         return ((state - self.state_mean) / self.state_std).astype(np.float32)

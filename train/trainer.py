@@ -1,8 +1,9 @@
 """The `sce-train` recipe: learn a task stream stage by stage (paper Sec. 4.1 protocol).
 
 For each stage: read only that stage's episodes (its tasks plus replay), scale them with the
-normaliser kept for the whole stream (`data.normalizer`: statistics fit once on the first data,
-or the stored units; `per-stage` refits them on each stage), add experts for the skills (or
+normaliser kept for the whole stream (`data.normalizer`: state statistics fit once on the first
+data with actions in their fixed bounds, or both fit once, or the stored units; `per-stage`
+refits them on each stage), add experts for the skills (or
 tasks) seen for the first time, train a fixed number of updates, save the stage checkpoint and
 the offline metrics, then hand over to the evaluator.
 A kill at any point resumes from `last.pt` with the same result: every batch, noise sample and
@@ -233,6 +234,8 @@ def _train_stage(
         state.normalizer = Normalizer.identity(first.state.shape[1], first.action.shape[1])
     elif state.normalizer is None or config.data.normalizer == "per-stage":
         state.normalizer = Normalizer.from_episodes(episodes, config.data.min_std)
+        if config.data.normalizer == "first-states":
+            state.normalizer = state.normalizer.with_stored_actions()
     normalizer = state.normalizer
     _register(state, episodes, config)
     policy = state.policy

@@ -54,6 +54,20 @@ def test_intervals_and_significant_differences_come_from_the_episodes(tmp_path: 
     assert "10 episodes per cell" in table
 
 
+def test_the_sentence_names_the_task_learned_least_on_its_own_stage(tmp_path: Path) -> None:
+    def run(name: str, method: str, matrix: list[list[float | None]]) -> Path:
+        path = _evaluated(tmp_path, name, method, 0,
+                          {"fwt": 1.0, "nbt": 0.0, "auc": 1.0, "final_sr": 1.0}, matrix=matrix)
+        document = json.loads((path / "metrics.json").read_text())
+        document["tasks"] = ["lift", "stack"]
+        (path / "metrics.json").write_text(json.dumps(document))
+        return path
+
+    table = report([run("er", "er", [[0.9, None], [1.0, 0.6]]),
+                    run("seq", "sequential", [[0.7, None], [0.0, 1.0]])])
+    assert "every task reached 60.0 % or more (lowest: er's stack, 6/10)" in table
+
+
 def test_table_groups_runs_by_method(tmp_path: Path) -> None:
     runs = [
         _evaluated(tmp_path, "seq-0", "sequential", 0,

@@ -256,7 +256,7 @@ def test_what_trains_after_the_first_stage(trainable: str, shards: Path, tmp_pat
     assert any(not torch.equal(first[k], second[k]) for k in first if k.startswith("adapters."))
 
 
-@pytest.mark.parametrize("fit", ["fixed", "first"])
+@pytest.mark.parametrize("fit", ["fixed", "first", "first-states"])
 def test_fixed_statistics_are_bit_identical_across_stages(
     fit: str, shards: Path, tmp_path: Path
 ) -> None:
@@ -266,6 +266,16 @@ def test_fixed_statistics_are_bit_identical_across_stages(
     assert stats[0] == stats[1] == stats[2]
     if fit == "fixed":  # the stored units: SI states, the controller's actions in [-1, 1]
         assert set(stats[0]["state_std"]) == {1.0} and set(stats[0]["action_mean"]) == {0.0}
+    if fit != "fixed":  # states fit on stage 1's episodes
+        assert len(set(stats[0]["state_std"])) > 1
+    if fit == "first-states":  # actions stay in the controller's bounds
+        assert set(stats[0]["action_mean"]) == {0.0} and set(stats[0]["action_std"]) == {1.0}
+        fitted_config = replace(config, data=replace(config.data, normalizer="first"))
+        fitted = _run(shards, tmp_path / "first", fitted_config)
+        first = torch.load(fitted.stage_checkpoint(0), weights_only=True)["normalizer"]
+        assert stats[0]["state_mean"] == first["state_mean"]
+        assert stats[0]["state_std"] == first["state_std"]
+        assert stats[0]["action_std"] != first["action_std"]
     stored = [run.normalizer(s).read_text() for s in range(3)]  # the run keeps them too
     assert stored[0] == stored[1] == stored[2]
     assert json.loads(stored[0]) == stats[0]
