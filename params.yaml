@@ -6,7 +6,7 @@
 record:
   # Three tasks the policy learns to >= 60 % right after their stage when it sees the objects'
   # poses, so that forgetting can show (docs/RESULTS.md). Door second: right after lift it
-  # was learned 19/20 (20 episodes, one run), after the can 3/10.
+  # was learned 19/20 (20 episodes, one run), after the can 3/10 to 7/10 (docs/RESULTS.md).
   tasks: lift,door,pick-place-can    # recorded, and learned one stage per task in this order
   pretrain_tasks: ""   # recorded too, for runs with `--pretrain-tasks` in their options; "" none
   demos_per_task: 15

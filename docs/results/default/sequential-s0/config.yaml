@@ -11,7 +11,8 @@ data:
   augment_shift: 0
   cache_frames_mb: 2048
   workers: 0
-  normalizer: first
+  normalizer: first-states
+  min_std: 0.01
 model:
   hidden: 64
   layers: 2
