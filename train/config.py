@@ -51,8 +51,9 @@ class DataConfig:
         policy trains on (the pretraining corpus, else stage 1), and keeps them, and leaves the
         actions in the controller's fixed bounds ([-1, 1]); "first" fits the actions that way
         too; "fixed" keeps the stored units (SI states, actions in [-1, 1]); "per-stage" refits
-        both on each stage's data (current tasks + replay), the older behaviour.
-        docs/TRAINING.md has the measurement behind the default.
+        both on each stage's data (current tasks + replay), the older behaviour. Actions not
+        in [-1, 1] (absolute joint targets) want "first". docs/TRAINING.md has the measurement
+        behind the default.
     min_std: the least std a fitted dimension gets. A dimension the first task holds still
         (lift's gripper rotation) reaches later tasks enlarged by up to 1/min_std.
     """
