@@ -232,16 +232,16 @@ def summary_sentence(rows: Sequence[MethodRow], found: Sequence[Difference]) -> 
             f"{gap} {second.method} at {percent(second.mean('final_sr') or 0.0)})"
         )
     weakest = weakest_own_stage([m for r in rows for m in r.runs])
-    if weakest:
-        parts.append(weakest)
     if not parts:
-        return ""
-    return "In these runs " + ", and ".join(parts) + " (95 % intervals).\n"
+        return weakest + "\n" if weakest else ""
+    text = "In these runs " + ", and ".join(parts) + " (95 % intervals)."
+    return text + (" " + weakest if weakest else "") + "\n"
 
 
 def weakest_own_stage(runs: Sequence[RunSummary]) -> str:
-    """The lowest diagonal cell of R over `runs` (a task right after the stage that brought
-    it): whether every task was learned before forgetting can be read. "" without counts."""
+    """A sentence on the lowest diagonal cell of R over `runs` (a task right after the stage
+    that brought it): forgetting can only be read for tasks that were learned, taken here as
+    at least half of their episodes. "" without counts."""
     cells = []
     for run in runs:
         if run.counts is None or len(run.tasks) != len(run.counts.introduced):
@@ -255,10 +255,15 @@ def weakest_own_stage(runs: Sequence[RunSummary]) -> str:
     if len(cells) < 2:
         return ""
     rate, run, task, n = min(cells, key=lambda c: c[0])
-    k = round(rate * n)
+    lowest = f"{run.method}'s {task}, {round(rate * n)}/{int(n)}"
+    if rate >= 0.5:
+        return (
+            f"Right after its own stage every task reached {percent(rate)} % or more "
+            f"(lowest: {lowest})."
+        )
     return (
-        f"right after its own stage every task reached {percent(rate)} % or more "
-        f"(lowest: {run.method}'s {task}, {k}/{int(n)})"
+        "Not every task was learned before forgetting could be read: "
+        f"{lowest} right after its own stage."
     )
 
 

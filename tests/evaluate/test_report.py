@@ -65,7 +65,12 @@ def test_the_sentence_names_the_task_learned_least_on_its_own_stage(tmp_path: Pa
 
     table = report([run("er", "er", [[0.9, None], [1.0, 0.6]]),
                     run("seq", "sequential", [[0.7, None], [0.0, 1.0]])])
-    assert "every task reached 60.0 % or more (lowest: er's stack, 6/10)" in table
+    assert "(95 % intervals). Right after its own stage every task reached 60.0 % or more " \
+        "(lowest: er's stack, 6/10)." in table
+    table = report([run("er2", "er", [[0.9, None], [1.0, 0.6]]),
+                    run("seq2", "sequential", [[0.7, None], [0.0, 0.2]])])
+    assert "Not every task was learned before forgetting could be read: sequential's stack, " \
+        "2/10 right after its own stage." in table
 
 
 def test_table_groups_runs_by_method(tmp_path: Path) -> None:
