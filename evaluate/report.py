@@ -246,16 +246,16 @@ def weakest_own_stage(runs: Sequence[RunSummary]) -> str:
     for run in runs:
         if run.counts is None or len(run.tasks) != len(run.counts.introduced):
             continue
-        for task, (stage, column) in zip(
-            run.tasks, ((s, k) for k, s in enumerate(run.counts.introduced)), strict=True
-        ):
+        pairs = zip(run.tasks, run.counts.introduced, strict=True)
+        for column, (task, stage) in enumerate(pairs):
             n = run.counts.episodes[stage, column]
             if not np.isnan(n):
-                cells.append((run.counts.successes[stage, column] / n, run, task, n))
+                k = run.counts.successes[stage, column]
+                cells.append((k / n, run, task, k, n))
     if len(cells) < 2:
         return ""
-    rate, run, task, n = min(cells, key=lambda c: c[0])
-    lowest = f"{run.method}'s {task}, {round(rate * n)}/{int(n)}"
+    rate, run, task, k, n = min(cells, key=lambda c: c[0])
+    lowest = f"{run.method}'s {task}, {int(k)}/{int(n)}"
     if rate >= 0.5:
         return (
             f"Right after its own stage every task reached {percent(rate)} % or more "

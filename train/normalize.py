@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -52,13 +52,8 @@ class Normalizer:
 
     def with_stored_actions(self) -> Normalizer:
         """These state statistics, with actions left in the controller's fixed bounds."""
-        dim = self.action_mean.shape[0]
-        return Normalizer(
-            state_mean=self.state_mean,
-            state_std=self.state_std,
-            action_mean=np.zeros(dim, np.float32),
-            action_std=np.ones(dim, np.float32),
-        )
+        stored = Normalizer.identity(self.state_mean.shape[0], self.action_mean.shape[0])
+        return replace(self, action_mean=stored.action_mean, action_std=stored.action_std)
 
     def state(self, state: np.ndarray) -> np.ndarray:
         """State to zero mean and unit std, float32."""
