@@ -6,10 +6,17 @@ k of the file has presentation time k / fps, so an episode that starts at file f
 B-frames are off, so decode order is presentation order and the first frame's time is 0.
 
 The encoder takes frames in its own pixel format (yuv420p); RGB frames are converted first,
-inside `encode` (`write`), or on another thread a few frames ahead of the encoder
+on the calling thread (`write`) or on another thread a few frames ahead of the encoder
 (`convert_on`, then `write_converted`): on 64 px frames the conversion is about a fifth of
-`write`'s time, and it releases the GIL. Both convert with the call `encode` makes, so the
-bytes are the same either way.
+`write`'s time, and it releases the GIL. Both convert with the same call, so the bytes are the
+same either way.
+
+The conversion is swscale's bit-exact one (BITEXACT | ACCURATE_RND). Its default SIMD paths
+round differently from its C path, and which one runs can depend on the CPU and on the
+alignment of the buffers a frame happens to get: on one CI machine two conversions of the same
+frames differed by one level here and there, hence two different files. The bit-exact path
+costs 56 against 52 us a 64 px frame (164 against 115 us at 160x144) and gives the same file on
+every machine.
 """
 
 from __future__ import annotations
@@ -25,12 +32,15 @@ from typing import Any
 
 import av
 import numpy as np
+from av.video.reformatter import Interpolation
 from av.video.stream import VideoStream
 
 from annotate.export.config import ExportConfig
 from annotate.export.errors import ExportError
 
 CONVERT_CHUNK = 8  # frames per conversion handed to the executor: the encoder waits for 8 at most
+# swscale's bilinear filter (its default) with the flags that make its output bit-exact.
+BIT_EXACT = Interpolation.BILINEAR | Interpolation.BITEXACT | Interpolation.ACCURATE_RND
 
 
 def codec_options(config: ExportConfig, height: int, width: int) -> dict[str, str]:
@@ -110,9 +120,9 @@ class VideoEncoder:
         self._format = stream.codec_context.format
 
     def write(self, frames: np.ndarray) -> None:
-        """Append frames uint8 (N, H, W, 3) RGB, converted inside `encode`."""
+        """Append frames uint8 (N, H, W, 3) RGB, converted on this thread."""
         self._check(frames)
-        self.write_converted(self._frame(image) for image in frames)
+        self.write_converted(self.converted(frames))
 
     def convert_on(self, executor: Executor, frames: np.ndarray
                    ) -> list[Future[list[av.VideoFrame]]]:
@@ -123,16 +133,17 @@ class VideoEncoder:
                 for start in range(0, len(frames), CONVERT_CHUNK)]
 
     def converted(self, frames: np.ndarray) -> list[av.VideoFrame]:
-        """RGB frames in the encoder's pixel format, converted by the call `encode` makes
-        (PyAV's reformatter with the codec's size, format and thread count); thread-safe."""
+        """RGB frames in the encoder's pixel format, bit-exact (PyAV's reformatter with the
+        codec's size, format and thread count); thread-safe."""
         # PyAV's stub types `format` as str; the implementation takes a VideoFormat as well
         # (av/video/reformatter.py, `_resolve_format`), which saves a name lookup a frame.
         return [self._frame(image).reformat(self.width, self.height,
                                             self._format,  # type: ignore[arg-type]
-                                            threads=self._threads) for image in frames]
+                                            interpolation=BIT_EXACT, threads=self._threads)
+                for image in frames]
 
     def write_converted(self, frames: Iterable[av.VideoFrame]) -> None:
-        """Append frames, in the encoder's pixel format (`converted`) or RGB."""
+        """Append frames in the encoder's pixel format (`converted`)."""
         for frame in frames:
             frame.pts = self.frames
             self._container.mux(self._stream.encode(frame))

@@ -1,14 +1,17 @@
-"""The encoder's two ways in give the same file: RGB frames converted inside `encode` (`write`,
-what the benchmark's floor times) and converted on another thread first (`convert_on`, then
-`write_converted`, what the export does)."""
+"""The encoder's two ways in give the same file: RGB frames converted on the calling thread
+(`write`, what the benchmark's floor times) and converted on another thread first (`convert_on`,
+then `write_converted`, what the export does); the conversion is bit-exact, so the file does not
+depend on the CPU's SIMD paths either."""
 
 from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import av
 import numpy as np
 import pytest
+from av.video.reformatter import Interpolation
 
 from annotate.export import ExportConfig
 from annotate.export.video import VideoEncoder
@@ -43,3 +46,17 @@ def test_converting_ahead_writes_the_same_bytes(tmp_path: Path, config: ExportCo
                 encoder.write_converted(chunk.result())
         assert encoder.frames == 33
     assert (tmp_path / "ahead.mp4").read_bytes() == (tmp_path / "inside.mp4").read_bytes()
+
+
+def test_the_conversion_is_swscales_bit_exact_one(tmp_path: Path) -> None:
+    """The C path's rounding, which every CPU shares, not a SIMD path's (which differ by a
+    level here and there, and can depend on a buffer's alignment)."""
+    frames = moving(3, 64, 64)
+    with VideoEncoder(tmp_path / "a.mp4", fps=20, height=64, width=64,
+                      config=ExportConfig()) as encoder:
+        ours = [frame.to_ndarray() for frame in encoder.converted(frames)]
+    flags = (Interpolation.BILINEAR | Interpolation.BITEXACT | Interpolation.ACCURATE_RND)
+    for image, converted in zip(frames, ours, strict=True):
+        expected = av.VideoFrame.from_ndarray(image, format="rgb24").reformat(
+            64, 64, "yuv420p", interpolation=flags, threads=1).to_ndarray()
+        assert np.array_equal(converted, expected)
