@@ -11,12 +11,12 @@ on the calling thread (`write`) or on another thread a few frames ahead of the e
 `write`'s time, and it releases the GIL. Both convert with the same call, so the bytes are the
 same either way.
 
-The conversion is swscale's bit-exact one (BITEXACT | ACCURATE_RND). Its default SIMD paths
-round differently from its C path, and which one runs can depend on the CPU and on the
-alignment of the buffers a frame happens to get: on one CI machine two conversions of the same
-frames differed by one level here and there, hence two different files. The bit-exact path
-costs 56 against 52 us a 64 px frame (164 against 115 us at 160x144) and gives the same file on
-every machine.
+The conversion is swscale's bit-exact one (BITEXACT | ACCURATE_RND). On a CI machine the two
+ways gave two different files for the same frames, which never happened here; the likely
+cause is swscale's default conversion, whose SIMD code rounds differently from its C code (by
+one level here and there, measured here) and is chosen per CPU. The bit-exact call takes the
+same C arithmetic on every CPU; it costs 56 against 52 us a 64 px frame (164 against 115 us at
+160x144).
 """
 
 from __future__ import annotations

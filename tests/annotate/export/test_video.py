@@ -49,8 +49,8 @@ def test_converting_ahead_writes_the_same_bytes(tmp_path: Path, config: ExportCo
 
 
 def test_the_conversion_is_swscales_bit_exact_one(tmp_path: Path) -> None:
-    """The C path's rounding, which every CPU shares, not a SIMD path's (which differ by a
-    level here and there, and can depend on a buffer's alignment)."""
+    """The C code's rounding, which every CPU shares, not the default SIMD code's (which
+    differs by a level here and there and is chosen per CPU)."""
     frames = moving(3, 64, 64)
     with VideoEncoder(tmp_path / "a.mp4", fps=20, height=64, width=64,
                       config=ExportConfig()) as encoder:
