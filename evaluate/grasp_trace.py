@@ -61,13 +61,17 @@ class _Tracing:
     def __init__(self, policy: ChunkPolicy, env: SimEnv, target: str) -> None:
         self.policy, self.env, self.target = policy, env, target
         self.replans: list[Replan] = []
+        self.start: np.ndarray | None = None  # the object's position at the first replan
 
     def __getattr__(self, name: str) -> object:
         return getattr(self.policy, name)
 
     def act(self, observation: Observation, task: str, instruction: str) -> np.ndarray:
         chunk = np.asarray(self.policy.act(observation, task, instruction), dtype=np.float64)
-        offset = observation.eef_pos - self.env.object_pos(self.target)
+        position = self.env.object_pos(self.target)
+        if self.start is None:
+            self.start = position
+        offset = observation.eef_pos - position
         self.replans.append(
             Replan(len(self.replans), offset, float(observation.gripper), chunk[:, :3].mean(0),
                    chunk[:, 6].copy())
@@ -80,9 +84,9 @@ def trace_episode(env: SimEnv, policy: ChunkPolicy, seed: int) -> GraspTrace:
     the task's first object."""
     target = env.task.objects[0]
     tracing = _Tracing(policy, env, target)
-    rollout = run_episode(env, tracing, seed, record=True)  # type: ignore[arg-type]
-    assert rollout.positions is not None
-    start, end = rollout.positions[0, 3:6], rollout.positions[-1, 3:6]
+    rollout = run_episode(env, tracing, seed)  # type: ignore[arg-type]
+    assert tracing.start is not None  # every episode replans at least once
+    moved = env.object_pos(target) - tracing.start  # the env holds the episode's last state
     closes = [r.index for r in tracing.replans if (r.gripper_commands > CLOSE_COMMAND).any()]
     nearest = min(float(np.linalg.norm(r.offset)) for r in tracing.replans)
     return GraspTrace(
@@ -92,7 +96,7 @@ def trace_episode(env: SimEnv, policy: ChunkPolicy, seed: int) -> GraspTrace:
         replans=tracing.replans,
         nearest_m=nearest,
         first_close=closes[0] if closes else None,
-        object_moved_m=float(np.linalg.norm(end - start)),
+        object_moved_m=float(np.linalg.norm(moved)),
     )
 
 
