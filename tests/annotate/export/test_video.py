@@ -27,7 +27,11 @@ def moving(frames: int, height: int, width: int) -> np.ndarray:
 
 @pytest.mark.parametrize(("config", "height", "width"), [
     (ExportConfig(), 64, 64),  # one encoder thread (frames up to SMALL_FRAME)
-    (ExportConfig(), 144, 160),  # FFmpeg's thread count, which the conversion then uses too
+    # Two encoder threads, which the conversion then uses too. Not FFmpeg's own count (0):
+    # x264 promises the same bytes for a fixed thread count, and with FFmpeg's choice the two
+    # files differed in 2 of many runs under pytest-xdist (once on CI's CPU), never in 300
+    # back-to-back encodes here, alone or beside three busy processes.
+    (ExportConfig(encoder_threads=2), 144, 160),
     (ExportConfig(pix_fmt="yuv444p"), 64, 64),
     (ExportConfig(vcodec="av1"), 64, 64),
 ], ids=["h264", "h264-threads", "yuv444p", "av1"])
