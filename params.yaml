@@ -30,6 +30,9 @@ train:
     replay_per_task: 5
     heldout_per_task: 1
     augment_shift: 0      # random shift in px; 0 measured best here (docs/TRAINING.md)
+    # The states' std is fit once, on lift; quaternions, gripper and joints get at least this
+    # std, so that door's wrist turn does not reach the network at 72 std (docs/TRAINING.md).
+    bounded_min_std: 0.25
   model:
     hidden: 64
     layers: 2

@@ -31,6 +31,20 @@ def state_names(joints: int, objects: tuple[str, ...] = ()) -> tuple[str, ...]:
     return (*ROBOT_STATE_NAMES, *(f"joint.{i}" for i in range(joints)), *objects)
 
 
+QUATERNION_AXES = ("x", "y", "z", "w")
+
+
+def bounded_state(name: str) -> bool:
+    """Whether a state dimension's range is known before any data is seen: a quaternion
+    component in [-1, 1] (`eef_quat.x`, and an object's `<object>.quat.x` as the simulator
+    names it), the gripper opening in [0, 1] or a joint angle (rad, within the arm's limits).
+    A position is not: where it lies depends on the task."""
+    parts = name.split(".")
+    if name == "gripper" or parts[0] == "joint":
+        return True
+    return len(parts) >= 2 and parts[-2] in ("eef_quat", "quat") and parts[-1] in QUATERNION_AXES
+
+
 @dataclass(frozen=True)
 class Layout:
     """What every row of a shards folder holds: fixed for the folder's lifetime.

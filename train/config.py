@@ -22,7 +22,7 @@ import yaml
 
 from train.errors import TrainError
 from train.methods import PRESETS, MethodPreset
-from train.normalize import MIN_STD
+from train.normalize import BOUNDED_MIN_STD, MIN_STD
 
 Method = Literal[
     "sequential", "er", "task-moe", "sce", "sce-no-csg", "sce-no-teb", "sce-no-eeb", "multitask"
@@ -56,6 +56,9 @@ class DataConfig:
         behind the default.
     min_std: the least std a fitted dimension gets. A dimension the first task holds still
         (lift's gripper rotation) reaches later tasks enlarged by up to 1/min_std.
+    bounded_min_std: the least std of a fitted state dimension whose range is known in advance
+        (quaternion components, gripper opening, joint angles: `contract.layout.bounded_state`);
+        positions keep `min_std`. Set it to `min_std` for the floor of every dimension alike.
     """
 
     chunk: int = 8
@@ -68,6 +71,7 @@ class DataConfig:
     workers: int = 0
     normalizer: NormalizerFit = "first-states"
     min_std: float = MIN_STD
+    bounded_min_std: float = BOUNDED_MIN_STD
 
     def __post_init__(self) -> None:
         if self.normalizer not in get_args(NormalizerFit):
@@ -75,6 +79,8 @@ class DataConfig:
             raise TrainError(f"data.normalizer must be one of {choices}, got {self.normalizer!r}")
         if not self.min_std > 0:
             raise TrainError(f"data.min_std must be > 0, got {self.min_std}")
+        if not self.bounded_min_std > 0:
+            raise TrainError(f"data.bounded_min_std must be > 0, got {self.bounded_min_std}")
         if self.chunk < 1:
             raise TrainError(f"data.chunk must be >= 1, got {self.chunk}")
         if self.replay_per_task < 0 or self.heldout_per_task < 0:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -12,6 +13,12 @@ from train.episodes import Episode
 # Nearly constant dimensions (a quaternion held fixed) would otherwise be blown up to noise.
 # The default floor; `data.min_std` sets it per run (docs/TRAINING.md, "Normaliser").
 MIN_STD = 1e-2
+# The floor of a dimension whose range is known in advance (`contract.layout.bounded_state`:
+# quaternion components, gripper opening, joint angles). Statistics fit on a first task that
+# holds the wrist still would otherwise meet a later task's turn at up to 1/MIN_STD its scale
+# (door after lift: 72 std); a quarter of a unit (or 14 degrees) bounds that to a few std.
+# `data.bounded_min_std` sets it per run (docs/TRAINING.md, "Normaliser").
+BOUNDED_MIN_STD = 0.25
 
 
 @dataclass(frozen=True)
@@ -37,15 +44,28 @@ class Normalizer:
         )
 
     @classmethod
-    def from_episodes(cls, episodes: list[Episode], min_std: float = MIN_STD) -> Normalizer:
-        """Mean and std of every state and action dimension, each std at least `min_std`.
-        Statistics kept for a whole stream meet later tasks that move a dimension the first
-        held still: the floor bounds how much such a dimension is enlarged (1/min_std)."""
+    def from_episodes(
+        cls,
+        episodes: list[Episode],
+        min_std: float = MIN_STD,
+        bounded: Sequence[bool] | None = None,
+        bounded_min_std: float = BOUNDED_MIN_STD,
+    ) -> Normalizer:
+        """Mean and std of every state and action dimension, each std at least `min_std`,
+        and a state dimension flagged in `bounded` (its range known in advance) at least
+        `bounded_min_std`. Statistics kept for a whole stream meet later tasks that move a
+        dimension the first held still: the floor bounds how much such a dimension is enlarged
+        (1/floor)."""
         state = np.concatenate([e.state for e in episodes]).astype(np.float64)
         action = np.concatenate([e.action for e in episodes]).astype(np.float64)
+        state_floor = np.full(state.shape[1], min_std)
+        if bounded is not None:
+            if len(bounded) != state.shape[1]:
+                raise ValueError(f"{len(bounded)} bounded flags for {state.shape[1]} state dims")
+            state_floor[np.asarray(bounded, bool)] = bounded_min_std
         return cls(
             state_mean=state.mean(0).astype(np.float32),
-            state_std=np.maximum(state.std(0), min_std).astype(np.float32),
+            state_std=np.maximum(state.std(0), state_floor).astype(np.float32),
             action_mean=action.mean(0).astype(np.float32),
             action_std=np.maximum(action.std(0), min_std).astype(np.float32),
         )

@@ -28,6 +28,7 @@ from torch.nn.parallel import DistributedDataParallel
 from tqdm import tqdm
 
 from contract import ContractError, atomic
+from contract.layout import bounded_state
 from contract.reader import Shards
 from contract.run_dir import Plan, RunDir, Stage
 from train.checkpoint import load_checkpoint, save_checkpoint
@@ -233,7 +234,12 @@ def _train_stage(
         first = episodes[0]
         state.normalizer = Normalizer.identity(first.state.shape[1], first.action.shape[1])
     elif state.normalizer is None or config.data.normalizer == "per-stage":
-        state.normalizer = Normalizer.from_episodes(episodes, config.data.min_std)
+        state.normalizer = Normalizer.from_episodes(
+            episodes,
+            config.data.min_std,
+            bounded=[bounded_state(name) for name in index.state_names],
+            bounded_min_std=config.data.bounded_min_std,
+        )
         if config.data.normalizer == "first-states":
             state.normalizer = state.normalizer.with_stored_actions()
     normalizer = state.normalizer

@@ -30,6 +30,7 @@ def test_yaml_and_overrides_resolve_to_one_typed_config(tmp_path: Path) -> None:
         (["model.hidden=30", "model.heads=4"], "divide"),
         (["justtext"], "key=value"),
         (["optim.trainable=decoder"], "adapters\\+language"),
+        (["data.bounded_min_std=0"], "bounded_min_std"),
     ],
 )
 def test_bad_settings_are_rejected(items: list[str], message: str) -> None:

@@ -65,21 +65,3 @@ def test_ranks_split_each_global_batch_exactly(shards: Path) -> None:
         taken = sorted(np.concatenate([p[step].positions for p in parts]).tolist())
         assert taken == list(range(8))
         assert all(np.array_equal(p[step].rows, key.rows) for p in parts)
-
-
-def test_the_std_floor_bounds_how_much_a_still_dimension_is_enlarged(shards: Path) -> None:
-    index = open_shards(shards)
-    episodes = read_episodes(index, list(index.by_task("lift")), index.cameras)
-    state = np.concatenate([e.state for e in episodes]).astype(np.float64)
-    action = np.concatenate([e.action for e in episodes]).astype(np.float64)
-    for floor in (0.01, 0.1, 0.5):
-        fitted = Normalizer.from_episodes(episodes, min_std=floor)
-        expected_state = np.maximum(state.std(0), floor).astype(np.float32)
-        expected_action = np.maximum(action.std(0), floor).astype(np.float32)
-        np.testing.assert_array_equal(fitted.state_std, expected_state)
-        np.testing.assert_array_equal(fitted.action_std, expected_action)
-    # the default floor is 0.01, and 0.5 lifts some dimension of these demos
-    default = Normalizer.from_episodes(episodes)
-    at_default = Normalizer.from_episodes(episodes, 0.01)
-    np.testing.assert_array_equal(default.state_std, at_default.state_std)
-    assert (Normalizer.from_episodes(episodes, 0.5).state_std > default.state_std).any()

@@ -101,9 +101,11 @@ def test_normalisation_uses_only_the_stage_data(shards: Path, tmp_path: Path) ->
     index = train_episodes.open_shards(shards)
     refs = [e for e in index.episodes if e.episode_id in plan.stages[0].train]
     episodes = train_episodes.read_episodes(index, refs, index.cameras)
+    from contract.layout import bounded_state
     from train.normalize import Normalizer
 
-    expected = Normalizer.from_episodes(episodes).to_json()
+    bounded = [bounded_state(name) for name in index.state_names]
+    expected = Normalizer.from_episodes(episodes, bounded=bounded).to_json()
     assert first == expected
 
 
