@@ -1,0 +1,41 @@
+method: sce
+seed: 1
+device: auto
+threads: 1
+data:
+  chunk: 8
+  replay_per_task: 5
+  heldout_per_task: 1
+  image_size: null
+  cameras: null
+  augment_shift: 0
+  cache_frames_mb: 2048
+  workers: 0
+  normalizer: first-states
+  min_std: 0.01
+  bounded_min_std: 0.25
+model:
+  hidden: 64
+  layers: 2
+  heads: 4
+  vision_channels: 16
+  language: learned
+  language_path: null
+  adapter_dim: 16
+  transition_experts: 4
+  flow_steps: 10
+  execution_routing: hard
+  train_routing: schedule
+  detach_skill_probs: false
+optim:
+  steps_per_stage: 2000
+  batch_size: 32
+  lr: 0.001
+  weight_decay: 0.0001
+  warmup_steps: 50
+  skill_weight: 0.1
+  trainable: all
+  trunk_lr_scale: 1.0
+  grad_clip: 1.0
+  checkpoint_every: 200
+  log_every: 25
